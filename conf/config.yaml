@@ -1,0 +1,52 @@
+# kt-run: one run by default (two-link robots, LPA transfer at 180 s, seed 0).
+# Sweeps: kt-run -m 'seed=range(10)' transfer=pa,lpa ; presets: kt-run -m experiment=fig3b
+defaults:
+  - kt_schema
+  - robot: two_link
+  - explorer: goal_babbling
+  - transfer: lpa
+  - schedule: two_link
+  - _self_
+  - experiment: null
+
+seed: 0
+# The curve's name in results.csv; null derives it (scratch, lpa@180, lpa@900 thr=0.005).
+label: null
+# The preset that produced a run (a results.csv column); presets set it.
+experiment: custom
+# A preset's named condition (see its `conditions` table); null runs the groups as composed.
+condition: null
+conditions: {}
+
+evaluation:
+  # Test points: one per 2 cm cell of the reachable task space (two-link target: ~1700 points).
+  spacing: 0.02
+  # Reached means within 1 cm (the paper's threshold).
+  tolerance: 0.01
+
+hydra:
+  job:
+    name: kt-run
+    chdir: false
+    config:
+      override_dirname:
+        kv_sep: "="
+        item_sep: ","
+        exclude_keys: [experiment, hydra.launcher.n_jobs, hydra.sweep.dir, hydra.run.dir]
+  run:
+    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/sweeps/${experiment}
+    subdir: ${hydra:job.override_dirname}
+  help:
+    app_name: kt-run
+    header: |
+      kt-run: goal babbling with inter-robot knowledge transfer (Makondo & Rosman 2019).
+      One run writes results.csv into its run directory; -m runs a sweep.
+    footer: |
+      Examples:
+        kt-run                                  # two-link, LPA transfer at 180 s, seed 0
+        kt-run transfer=none schedule.duration=500
+        kt-run -m 'seed=range(10)' transfer=pa,lpa
+        kt-run -m experiment=fig3b hydra/launcher=joblib
+      Then: kt-plot outputs/sweeps --out outputs

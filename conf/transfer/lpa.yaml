@@ -1,0 +1,15 @@
+# Local Procrustes Analysis (Makondo et al. 2015): a GMM on the source motor space, one PA per
+# cluster, outputs blended by the responsibilities.
+method: lpa
+threshold: null
+n_source: null
+source_data: uniform
+# Split a cluster while its own correspondence RMSE exceeds c_min (z units: rad and m).
+# 1 mm is the Humanoids 2015 value.
+c_min: 0.001
+# Smallest cluster a split may leave; null = D + 1 (D = d + m), the least for a full-rank PA.
+n_min: null
+max_components: 50
+# Restarts of the splitting initialisation; the best GMM likelihood is kept.
+n_restarts: 3
+reg_covar: 1.0e-6

@@ -1,0 +1,3 @@
+# Learn from scratch: no transfer.
+method: none
+threshold: null

@@ -1,0 +1,9 @@
+# Procrustes Analysis (Bocsi et al. 2013): one global affine map of z = [q; x].
+method: pa
+# Metres; keep only transferred points whose error against the target's true kinematics is
+# below it (the paper's ground-truth analysis, Fig. 5). null keeps all.
+threshold: null
+# Source samples to transfer; null = as many as a scratch run collects (duration x rate).
+n_source: null
+# uniform: uniform over the source's joint limits (synthesised from its known kinematics).
+source_data: uniform

@@ -1,0 +1,238 @@
+"""Typed settings: the dataclass schemas behind every config group, their range checks, and the
+one place that turns a composed Hydra config into objects.
+
+Each bad value raises ``ConfigError`` with one sentence naming the key, the value and what is
+allowed. ``register_schemas`` puts the schema in Hydra's ConfigStore as ``kt_schema`` (outside the
+user-facing groups), so a wrong type (``transfer.threshold=abc``) fails at composition.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Dict, List, Optional
+
+from kt.robots import PlanarArm, RobotPair
+
+TRANSFER_METHODS = ("none", "pa", "lpa")
+SOURCE_DATA = ("uniform", "correspondence")
+WEIGHTS = ("distance", "uniform")
+GOAL_REGIONS = ("box", "workspace")
+
+
+class ConfigError(ValueError):
+    """A configuration value outside what kt allows."""
+
+
+def _check(condition: bool, key: str, value: Any, allowed: str) -> None:
+    if not condition:
+        raise ConfigError(f"{key}={value!r} is not allowed: {allowed}")
+
+
+def _positive(key: str, value: Any) -> None:
+    _check(isinstance(value, (int, float)) and math.isfinite(value) and value > 0, key, value,
+           "it must be a positive number")
+
+
+@dataclass
+class ArmConfig:
+    lengths: List[float] = field(default_factory=lambda: [0.7, 0.4])
+    joint_limits: List[List[float]] = field(default_factory=lambda: [[-1.5707963267948966, 0.0], [0.4, 2.9]])
+
+    def validate(self, key: str) -> None:
+        _check(len(self.lengths) >= 1, f"{key}.lengths", self.lengths, "give at least one link length")
+        for i, length in enumerate(self.lengths):
+            _positive(f"{key}.lengths[{i}]", length)
+        _check(len(self.joint_limits) == len(self.lengths), f"{key}.joint_limits", self.joint_limits,
+               f"give one [lower, upper] pair per link ({len(self.lengths)} links)")
+        for i, pair in enumerate(self.joint_limits):
+            _check(len(pair) == 2 and all(math.isfinite(v) for v in pair) and pair[0] < pair[1],
+                   f"{key}.joint_limits[{i}]", list(pair), "it must be [lower, upper] radians with lower < upper")
+
+    def arm(self) -> PlanarArm:
+        return PlanarArm(self.lengths, self.joint_limits)
+
+
+@dataclass
+class RobotConfig:
+    name: str = "two_link"
+    source: ArmConfig = field(default_factory=lambda: ArmConfig([0.5, 0.5]))
+    target: ArmConfig = field(default_factory=ArmConfig)
+
+    def validate(self) -> None:
+        self.source.validate("robot.source")
+        self.target.validate("robot.target")
+        _check(len(self.source.lengths) == len(self.target.lengths), "robot.target.lengths",
+               self.target.lengths, f"source and target need the same number of joints "
+               f"(source has {len(self.source.lengths)}); kt maps motor spaces one to one")
+
+    def pair(self) -> RobotPair:
+        return RobotPair(self.name, self.source.arm(), self.target.arm())
+
+
+@dataclass
+class ExplorerConfig:
+    name: str = "goal_babbling"
+    k: int = 3
+    weights: str = "distance"
+    noise: float = 0.05
+    goal_region: str = "box"
+    goal_cell: float = 0.02
+    rate: float = 1.0
+    motor_babbling: int = 10
+
+    def validate(self) -> None:
+        _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
+        _check(self.k >= 1, "explorer.k", self.k, "it must be an integer >= 1")
+        _check(self.weights in WEIGHTS, "explorer.weights", self.weights, f"valid: {', '.join(WEIGHTS)}")
+        _check(math.isfinite(self.noise) and self.noise >= 0, "explorer.noise", self.noise,
+               "it must be a fraction of the joint range >= 0")
+        _check(self.goal_region in GOAL_REGIONS, "explorer.goal_region", self.goal_region,
+               f"valid: {', '.join(GOAL_REGIONS)}")
+        _positive("explorer.goal_cell", self.goal_cell)
+        _positive("explorer.rate", self.rate)
+        _check(self.motor_babbling >= 1, "explorer.motor_babbling", self.motor_babbling,
+               "it must be an integer >= 1 (an empty model needs a first random command)")
+
+
+@dataclass
+class TransferConfig:
+    method: str = "lpa"
+    threshold: Optional[float] = None
+    n_source: Optional[int] = None
+    source_data: str = "uniform"
+    c_min: float = 0.001
+    n_min: Optional[int] = None
+    max_components: int = 50
+    n_restarts: int = 3
+    reg_covar: float = 1e-6
+
+    def validate(self) -> None:
+        _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
+               f"valid transfer methods: {', '.join(TRANSFER_METHODS)}")
+        if self.threshold is not None:
+            _positive("transfer.threshold", self.threshold)
+        if self.n_source is not None:
+            _check(self.n_source >= 1, "transfer.n_source", self.n_source, "it must be >= 1 or null (as many as a scratch run collects)")
+        _check(self.source_data in SOURCE_DATA, "transfer.source_data", self.source_data,
+               f"valid: {', '.join(SOURCE_DATA)}")
+        _positive("transfer.c_min", self.c_min)
+        if self.n_min is not None:
+            _check(self.n_min >= 2, "transfer.n_min", self.n_min, "it must be an integer >= 2 or null (D + 1)")
+        _check(self.max_components >= 1, "transfer.max_components", self.max_components, "it must be >= 1")
+        _check(self.n_restarts >= 1, "transfer.n_restarts", self.n_restarts, "it must be >= 1")
+        _positive("transfer.reg_covar", self.reg_covar)
+
+
+@dataclass
+class ScheduleConfig:
+    duration: float = 1000.0
+    eval_every: float = 60.0
+    transfer_at: float = 180.0
+
+    def validate(self, transfer: TransferConfig) -> None:
+        _positive("schedule.duration", self.duration)
+        _positive("schedule.eval_every", self.eval_every)
+        if transfer.method != "none":
+            _check(math.isfinite(self.transfer_at) and 0 < self.transfer_at <= self.duration,
+                   "schedule.transfer_at", self.transfer_at,
+                   f"the transfer time must lie inside the run, 0 < transfer_at <= schedule.duration ({self.duration:g})")
+
+    def evaluation_times(self) -> List[float]:
+        """Every multiple of eval_every from 0 through duration, and duration itself."""
+        count = int(math.floor(self.duration / self.eval_every + 1e-9))
+        times = [i * self.eval_every for i in range(count + 1)]
+        if self.duration - times[-1] > 1e-9:
+            times.append(self.duration)
+        return times
+
+
+@dataclass
+class EvaluationConfig:
+    spacing: float = 0.02
+    tolerance: float = 0.01
+
+    def validate(self) -> None:
+        _positive("evaluation.spacing", self.spacing)
+        _positive("evaluation.tolerance", self.tolerance)
+
+
+@dataclass
+class Settings:
+    """Everything one run needs. Built from the composed config by ``settings_from_config``."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    explorer: ExplorerConfig = field(default_factory=ExplorerConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    seed: int = 0
+    label: Optional[str] = None
+    experiment: str = "custom"
+    condition: Optional[str] = None
+    conditions: Dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> "Settings":
+        _check(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "it must be an integer >= 0")
+        self.robot.validate()
+        self.explorer.validate()
+        self.transfer.validate()
+        self.schedule.validate(self.transfer)
+        self.evaluation.validate()
+        if self.transfer.method != "none":
+            own = round(self.schedule.transfer_at * self.explorer.rate)
+            needed = 2 * len(self.robot.target.lengths) + 3
+            _check(own >= needed, "schedule.transfer_at", self.schedule.transfer_at,
+                   f"transfer needs at least {needed} correspondences, and {self.schedule.transfer_at:g} s "
+                   f"x explorer.rate {self.explorer.rate:g}/s gives {own}")
+        return self
+
+    @property
+    def run_label(self) -> str:
+        """The curve's name: ``scratch``, ``lpa@180``, ``lpa@900 thr=0.005`` (or ``label``)."""
+        if self.label:
+            return self.label
+        if self.transfer.method == "none":
+            return "scratch"
+        label = f"{self.transfer.method}@{self.schedule.transfer_at:g}"
+        if self.transfer.threshold is not None:
+            label += f" thr={self.transfer.threshold:g}"
+        return label
+
+    def config_hash(self) -> str:
+        """A stable hash of everything that decides the results (not the label alone)."""
+        data = asdict(self)
+        data.pop("conditions")
+        text = json.dumps(data, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def register_schemas() -> None:
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="kt_schema", node=Settings)
+
+
+def settings_from_config(cfg) -> Settings:
+    """Composed config (DictConfig) -> validated ``Settings``; applies ``condition`` if set."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        if cfg.get("condition") is not None:
+            conditions = cfg.get("conditions") or {}
+            name = str(cfg.condition)
+            if name not in conditions:
+                valid = ", ".join(map(str, conditions)) or "none are defined (use an experiment preset)"
+                raise ConfigError(f"condition={name!r} is not allowed: valid conditions: {valid}")
+            cfg = OmegaConf.merge(cfg, conditions[name])
+        settings = OmegaConf.to_object(cfg)
+    except OmegaConfBaseException as error:
+        message = str(error).splitlines()[0]
+        key = getattr(error, "full_key", None)
+        raise ConfigError(f"{key}: {message}" if key else message) from None
+    if not isinstance(settings, Settings):
+        settings = Settings(**settings)
+    return settings.validate()

@@ -1,0 +1,139 @@
+"""One run of the paper's protocol: ``run(settings) -> rows``. No Hydra, no files.
+
+The schedule: goal babbling of the target from an empty model for ``schedule.duration`` seconds
+(``explorer.rate`` samples per second), an evaluation every ``schedule.eval_every`` seconds, and,
+unless ``transfer.method`` is ``none``, guided exploration and transfer (Algorithm 1) at
+``schedule.transfer_at``: the target's own samples so far are replayed on the source, a domain map
+is learned from the pairs, source data mapped through it is inserted into the target's model, and
+the target goes on babbling. An evaluation at the transfer time sees the model after the transfer.
+
+Random streams: one ``SeedSequence(seed)`` spawns the explorer's streams and the transfer's, so a
+transfer run and its scratch twin see the same exploration noise and goals.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from kt.config import Settings
+from kt.evaluate import evaluation_points, reaching_errors, reaching_rate
+from kt.explore import GoalBabbling
+from kt.models import TRANSFERRED, NearestNeighbourInverse
+from kt.robots import RobotPair
+from kt.transfer import make_map, transfer_accuracy
+
+
+@dataclass
+class TransferOutcome:
+    """What a transfer put into the target's model, and how good it was."""
+
+    n_source: int
+    n_kept: int
+    accuracy: float  # fraction of transferred points within the tolerance of the truth (before filtering)
+    n_components: int
+
+    @property
+    def reuse_fraction(self) -> float:
+        return self.n_kept / self.n_source
+
+
+def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarray,
+                rng: np.random.Generator) -> np.ndarray:
+    """Commands (n, d) of the source experience ``xi_s`` to transfer.
+
+    ``uniform``: uniform within the source's joint limits. ``correspondence``: resampled around the
+    correspondences' commands (a Gaussian of the explorer's noise), where the map was learned.
+    """
+    n = settings.transfer.n_source or round(settings.schedule.duration * settings.explorer.rate)
+    source = pair.source
+    if settings.transfer.source_data == "uniform":
+        return source.sample_joints(n, rng)
+    limits = source.limits_array
+    picks = rng.integers(0, correspondences_q.shape[0], size=n)
+    sigma = settings.explorer.noise * (limits[:, 1] - limits[:, 0])
+    return source.clip(correspondences_q[picks] + rng.standard_normal((n, source.n_joints)) * sigma)
+
+
+def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
+             rng: np.random.Generator) -> TransferOutcome:
+    """Algorithm 1 and Section IV-B: learn f from correspondences, insert mapped source data."""
+    target, source = pair.target, pair.source
+    d = target.n_joints
+    q_t, x_t, _ = model.samples()  # the target's own guided exploration so far
+    z_target = np.hstack([q_t, x_t])
+    z_source = np.hstack([q_t, source.forward(q_t)])  # the source replays the same commands
+    cfg = settings.transfer
+    params = {}
+    if cfg.method == "lpa":
+        params = dict(c_min=cfg.c_min, n_min=cfg.n_min, max_components=cfg.max_components,
+                      n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
+                      random_state=int(rng.integers(2**31 - 1)))
+    domain_map = make_map(cfg.method, **params).fit(z_source, z_target)
+    q_s = source_data(pair, settings, q_t, rng)
+    z_hat = domain_map.transform(np.hstack([q_s, source.forward(q_s)]))
+    q_hat = target.clip(z_hat[:, :d])
+    x_hat = z_hat[:, d:]
+    errors = np.linalg.norm(target.forward(q_hat) - x_hat, axis=1)
+    keep = np.isfinite(errors)
+    if cfg.threshold is not None:
+        keep &= errors < cfg.threshold  # the paper's ground-truth filter (Fig. 5)
+    model.partial_fit(q_hat[keep], x_hat[keep], group=TRANSFERRED)
+    return TransferOutcome(
+        n_source=len(q_s), n_kept=int(keep.sum()),
+        accuracy=transfer_accuracy(target.forward(q_hat), x_hat, settings.evaluation.tolerance),
+        n_components=int(getattr(domain_map, "n_components_", 1)),
+    )
+
+
+def _row(settings: Settings, when: float, errors: np.ndarray, model, outcome) -> dict:
+    has_transfer = settings.transfer.method != "none"
+    return {
+        "label": settings.run_label,
+        "robot": settings.robot.name,
+        "transfer": settings.transfer.method,
+        "transfer_at": settings.schedule.transfer_at if has_transfer else None,
+        "threshold": settings.transfer.threshold if has_transfer else None,
+        "seed": settings.seed,
+        "time": when,
+        "reaching_rate": reaching_rate(errors, settings.evaluation.tolerance),
+        "mean_error": float(errors.mean()),
+        "n_own": model.count(0),
+        "n_transferred": model.count(TRANSFERRED),
+        "transfer_accuracy": outcome.accuracy if outcome else None,
+        "reuse_fraction": outcome.reuse_fraction if outcome else None,
+        "experiment": settings.experiment,
+    }
+
+
+def run(settings: Settings, progress=None) -> list[dict]:
+    """Run the whole schedule; return one row per evaluation (INTERFACE.md columns)."""
+    pair = settings.robot.pair()
+    target = pair.target
+    explorer_rng, transfer_rng = np.random.default_rng(np.random.SeedSequence(settings.seed)).spawn(2)
+    cfg = settings.explorer
+    model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights)
+    explorer = GoalBabbling.create(target, model, explorer_rng, noise=cfg.noise,
+                                   goal_region=cfg.goal_region, goal_cell=cfg.goal_cell,
+                                   motor_babbling=cfg.motor_babbling)
+    points = evaluation_points(target, settings.evaluation.spacing)
+    pending_transfer = settings.transfer.method != "none"
+    outcome = None
+    rows = []
+    started = _time.perf_counter()
+
+    def explore_until(seconds: float) -> None:
+        explorer.explore(round(seconds * cfg.rate) - explorer.n_own)
+
+    for when in settings.schedule.evaluation_times():
+        if pending_transfer and settings.schedule.transfer_at <= when:
+            explore_until(settings.schedule.transfer_at)
+            outcome = transfer(pair, model, settings, transfer_rng)
+            pending_transfer = False
+        explore_until(when)
+        rows.append(_row(settings, when, reaching_errors(target, model, points), model, outcome))
+        if progress is not None:
+            progress(when, _time.perf_counter() - started)
+    return rows

@@ -1,0 +1,157 @@
+"""Random goal babbling (paper Fig. 1, Section IV-A) with a short motor-babbling start.
+
+Each step: draw a goal ``x_g`` in the sensory region, predict ``q = L^-1(x_g)``, add Gaussian
+exploratory noise (standard deviation ``noise`` x joint range, per joint), clip to the joint
+limits, execute (forward kinematics), store ``(q, x)``. The first ``motor_babbling`` samples of an
+empty model are random commands, uniform within the joint limits.
+
+Random numbers come from buffered streams drawn in fixed blocks, so the sequence a run sees does
+not depend on how the schedule cuts exploration into pieces: a run with a transfer at 180 s
+explores exactly as its scratch twin does up to 180 s (and, with the same seed, after it too).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from kt import kdtree
+from kt.models import OWN, NearestNeighbourInverse, predict_one
+from kt.robots import PlanarArm, planar_forward_one
+
+GOAL_REGIONS = ("box", "workspace")
+MAX_CHUNK = 1 << 16  # steps per compiled call: bounds the node space reserved ahead
+
+
+class Stream:
+    """Rows of random numbers from ``rng``, drawn in blocks of ``block`` rows.
+
+    ``take(a)`` then ``take(b)`` returns the same rows as ``take(a + b)``.
+    """
+
+    def __init__(self, rng: np.random.Generator, width: int, kind: str = "uniform", block: int = 4096):
+        self.rng, self.width, self.kind, self.block = rng, width, kind, block
+        self._buffer = np.empty((0, width))
+        self._position = 0
+
+    def _refill(self) -> None:
+        shape = (self.block, self.width)
+        self._buffer = self.rng.random(shape) if self.kind == "uniform" else self.rng.standard_normal(shape)
+        self._position = 0
+
+    def take(self, n: int) -> np.ndarray:
+        out = np.empty((n, self.width))
+        filled = 0
+        while filled < n:
+            if self._position == self._buffer.shape[0]:
+                self._refill()
+            count = min(n - filled, self._buffer.shape[0] - self._position)
+            out[filled:filled + count] = self._buffer[self._position:self._position + count]
+            self._position += count
+            filled += count
+        return out
+
+
+class GoalRegion:
+    """Where goals are drawn: the bounding box of the reachable positions, or the reachable set.
+
+    ``workspace`` rasterises the reachable positions (forward kinematics of a joint grid) into
+    square cells of ``cell`` metres and draws a cell uniformly, then a point uniformly inside it.
+    """
+
+    def __init__(self, arm: PlanarArm, kind: str = "box", cell: float = 0.02, per_joint: int | None = None):
+        if kind not in GOAL_REGIONS:
+            raise ValueError(f"goal_region must be one of {GOAL_REGIONS}, got {kind!r}")
+        self.kind, self.cell = kind, cell
+        per_joint = per_joint or {1: 2000, 2: 300}.get(arm.n_joints, 64)
+        reachable = arm.forward(arm.joint_grid(per_joint))
+        self.low = reachable.min(axis=0)
+        self.high = reachable.max(axis=0)
+        if kind == "workspace":
+            cells = np.unique(np.floor(reachable / cell).astype(np.int64), axis=0)
+            self.cell_corners = cells * cell
+
+    def goals(self, uniforms: np.ndarray) -> np.ndarray:
+        """Map rows of m+1 uniforms in [0, 1) to goals (n, m)."""
+        if self.kind == "box":
+            return self.low + uniforms[:, 1:] * (self.high - self.low)
+        pick = np.minimum((uniforms[:, 0] * len(self.cell_corners)).astype(np.int64), len(self.cell_corners) - 1)
+        return self.cell_corners[pick] + uniforms[:, 1:] * self.cell
+
+
+@njit(cache=True)
+def _goal_babbling(q_store, coords, group, active, nxt, nodes, split, state, goals, noise, lower,
+                   upper, lengths, k, distance_weighted, group_weights):
+    """The exploration loop: one goal-babbling step per row of ``goals`` and ``noise``."""
+    d = q_store.shape[1]
+    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
+    stack_bound = np.empty(kdtree.STACK_SIZE)
+    best_d2 = np.empty(k)
+    best_i = np.empty(k, dtype=np.int64)
+    q = np.empty(d)
+    for s in range(goals.shape[0]):
+        n = state[kdtree.N_POINTS]
+        predict_one(q_store, coords, group, active, nxt, nodes, split, goals[s], k,
+                    distance_weighted, group_weights, stack_node, stack_bound, best_d2, best_i, q)
+        for c in range(d):
+            value = q[c] + noise[s, c]
+            q_store[n, c] = min(max(value, lower[c]), upper[c])
+        planar_forward_one(q_store[n], lengths, coords[n])
+        group[n] = 0
+        active[n] = 1
+        kdtree.insert(coords, nxt, nodes, split, state, n)
+
+
+@dataclass
+class GoalBabbling:
+    """Random goal babbling of ``arm`` into ``model``; ``explore(n)`` runs n steps."""
+
+    arm: PlanarArm
+    model: NearestNeighbourInverse
+    region: GoalRegion
+    noise: float
+    motor_babbling: int
+    goal_stream: Stream
+    noise_stream: Stream
+    motor_stream: Stream
+    n_own: int = 0
+
+    @classmethod
+    def create(cls, arm, model, rng: np.random.Generator, noise=0.05, goal_region="box",
+               goal_cell=0.02, motor_babbling=10):
+        goal_rng, noise_rng, motor_rng = rng.spawn(3)
+        return cls(
+            arm=arm, model=model, region=GoalRegion(arm, goal_region, goal_cell), noise=noise,
+            motor_babbling=motor_babbling,
+            goal_stream=Stream(goal_rng, arm.n_sensory + 1),
+            noise_stream=Stream(noise_rng, arm.n_joints, kind="normal"),
+            motor_stream=Stream(motor_rng, arm.n_joints),
+        )
+
+    def explore(self, n_steps: int) -> None:
+        """Run ``n_steps`` exploration steps (motor babbling first while the model is young)."""
+        limits = self.arm.limits_array
+        lower, upper = limits[:, 0].copy(), limits[:, 1].copy()
+        babble = min(n_steps, max(0, self.motor_babbling - self.n_own))
+        if self.model.n_active == 0 and babble == 0 and n_steps > 0:
+            babble = 1  # an empty model cannot predict: the first command is random
+        if babble:
+            q = lower + self.motor_stream.take(babble) * (upper - lower)
+            self.model.partial_fit(q, self.arm.forward(q), group=OWN)
+            self.n_own += babble
+        remaining = n_steps - babble
+        sigma = self.noise * (upper - lower)
+        lengths = self.arm.lengths_array
+        model = self.model
+        while remaining > 0:
+            steps = min(remaining, MAX_CHUNK)
+            goals = self.region.goals(self.goal_stream.take(steps))
+            noise = self.noise_stream.take(steps) * sigma
+            model.reserve(steps)
+            _goal_babbling(model.q_, model.coords_, model.group_, model.active_, model.nxt_,
+                           model.nodes_, model.split_, model.state_, goals, noise, lower, upper,
+                           lengths, model.k, model.weights == "distance", model.group_weights_)
+            self.n_own += steps
+            remaining -= steps

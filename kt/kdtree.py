@@ -1,0 +1,249 @@
+"""An incremental k-d tree with bucket leaves, compiled with numba.
+
+Why: goal babbling queries the model once per step and inserts one sample per step. Rebuilding a
+tree per query, or searching every sample, makes a step cost grow with the data. Here insertion
+walks one root-to-leaf path and a query visits a few leaves, so a step costs about the same at
+10^3 and at 10^6 stored samples (``make bench`` measures it).
+
+Layout (plain arrays, so the exploration loop can be one compiled function):
+
+- ``coords`` (capacity, dim): the points, indexed by insertion order ``0..n-1``.
+- ``nxt`` (capacity,): per point, the next point of the same leaf (-1 ends the list).
+- ``nodes`` (node_capacity, 5) int32: ``[dim, left, right, head, count]``; ``left == -1`` is a leaf
+  holding ``count`` points in the list starting at ``head``; otherwise points with
+  ``coord[dim] < split`` live under ``left``.
+- ``split`` (node_capacity,): the split value of inner nodes.
+- ``state`` (4,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth]``.
+
+Queries are exact. Equal distances are broken by the smaller index, so the answer does not depend
+on the shape of the tree (a brute-force search with the same rule gives the same neighbours).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+LEAF_SIZE = 12
+STACK_SIZE = 256
+N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH = 0, 1, 2, 3
+DIM, LEFT, RIGHT, HEAD, COUNT = 0, 1, 2, 3, 4
+_SCRAMBLE = 2654435761  # a prime: i -> i * p mod n is a permutation for every n < p
+
+
+def new_tree(capacity: int, dim: int):
+    """Empty tree arrays for ``capacity`` points of dimension ``dim``."""
+    capacity = max(int(capacity), 16)
+    coords = np.zeros((capacity, dim))
+    nxt = np.full(capacity, -1, dtype=np.int32)
+    node_capacity = max(capacity // 2, 64)
+    nodes = np.full((node_capacity, 5), -1, dtype=np.int32)
+    nodes[0, COUNT] = 0
+    split = np.zeros(node_capacity)
+    state = np.array([0, 1, 0, 48], dtype=np.int64)
+    return coords, nxt, nodes, split, state
+
+
+@njit(cache=True)
+def _split_leaf(coords, nxt, nodes, split, state, node):
+    """Split a full leaf at the median of its widest dimension; give up on duplicate points."""
+    count = nodes[node, COUNT]
+    if state[N_NODES] + 2 > nodes.shape[0]:
+        return  # out of node space: the caller grows the arrays and the next insert splits
+    dim = coords.shape[1]
+    members = np.empty(count, dtype=np.int64)
+    i = nodes[node, HEAD]
+    for j in range(count):
+        members[j] = i
+        i = nxt[i]
+    best_dim = -1
+    best_spread = 0.0
+    for c in range(dim):
+        lo = coords[members[0], c]
+        hi = lo
+        for j in range(1, count):
+            v = coords[members[j], c]
+            lo = min(lo, v)
+            hi = max(hi, v)
+        if hi - lo > best_spread:
+            best_spread = hi - lo
+            best_dim = c
+    if best_dim < 0:
+        nodes[node, COUNT] = count  # all points equal: keep one (large) leaf
+        return
+    values = np.sort(coords[members, best_dim])
+    value = values[count // 2]
+    if value == values[0]:
+        for j in range(count):
+            if values[j] > values[0]:
+                value = values[j]
+                break
+    left = state[N_NODES]
+    right = left + 1
+    state[N_NODES] += 2
+    nodes[left, DIM] = -1
+    nodes[left, LEFT] = -1
+    nodes[left, RIGHT] = -1
+    nodes[left, HEAD] = -1
+    nodes[left, COUNT] = 0
+    nodes[right, DIM] = -1
+    nodes[right, LEFT] = -1
+    nodes[right, RIGHT] = -1
+    nodes[right, HEAD] = -1
+    nodes[right, COUNT] = 0
+    for j in range(count):
+        p = members[j]
+        child = left if coords[p, best_dim] < value else right
+        nxt[p] = nodes[child, HEAD]
+        nodes[child, HEAD] = p
+        nodes[child, COUNT] += 1
+    nodes[node, DIM] = best_dim
+    nodes[node, LEFT] = left
+    nodes[node, RIGHT] = right
+    nodes[node, HEAD] = -1
+    nodes[node, COUNT] = 0
+    split[node] = value
+
+
+@njit(cache=True)
+def _descend_and_add(coords, nxt, nodes, split, state, point):
+    node = 0
+    depth = 0
+    while nodes[node, LEFT] != -1:
+        if coords[point, nodes[node, DIM]] < split[node]:
+            node = nodes[node, LEFT]
+        else:
+            node = nodes[node, RIGHT]
+        depth += 1
+    nxt[point] = nodes[node, HEAD]
+    nodes[node, HEAD] = point
+    nodes[node, COUNT] += 1
+    count = nodes[node, COUNT]
+    # Split at LEAF_SIZE, and again at each doubling for leaves of duplicates that cannot split.
+    if count >= LEAF_SIZE and (count & (count - 1)) == 0 or count == LEAF_SIZE:
+        _split_leaf(coords, nxt, nodes, split, state, node)
+        if nodes[node, LEFT] != -1:
+            depth += 1
+    if depth > state[MAX_DEPTH]:
+        state[MAX_DEPTH] = depth
+
+
+@njit(cache=True)
+def _rebuild(coords, nxt, nodes, split, state):
+    """Re-insert every point in a scrambled order; restores O(log n) depth after sorted input."""
+    n = state[N_POINTS]
+    nodes[0, DIM] = -1
+    nodes[0, LEFT] = -1
+    nodes[0, RIGHT] = -1
+    nodes[0, HEAD] = -1
+    nodes[0, COUNT] = 0
+    state[N_NODES] = 1
+    state[MAX_DEPTH] = 0
+    for j in range(n):
+        _descend_and_add(coords, nxt, nodes, split, state, (j * _SCRAMBLE) % n)
+
+
+@njit(cache=True)
+def insert(coords, nxt, nodes, split, state, point):
+    """Add point ``point`` (its row of ``coords`` must be filled, ``point == n``) to the tree."""
+    _descend_and_add(coords, nxt, nodes, split, state, point)
+    state[N_POINTS] = point + 1
+    if state[MAX_DEPTH] > state[REBUILD_DEPTH]:
+        _rebuild(coords, nxt, nodes, split, state)
+        # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
+        limit = max(48, 4 * int(np.log2(state[N_POINTS] + 1)) + 16, state[MAX_DEPTH] + 8)
+        state[REBUILD_DEPTH] = min(limit, STACK_SIZE - 8)
+
+
+@njit(cache=True)
+def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_bound, best_d2, best_i):
+    """The k nearest active points to ``query``: fills ``best_d2``/``best_i`` sorted, returns how many.
+
+    ``active[i] == 0`` hides point i. Ties in distance go to the smaller index.
+    """
+    dim = coords.shape[1]
+    found = 0
+    top = 0
+    stack_node[0] = 0
+    stack_bound[0] = 0.0
+    top = 1
+    while top > 0:
+        top -= 1
+        node = stack_node[top]
+        if found == k and stack_bound[top] > best_d2[k - 1]:
+            continue
+        while nodes[node, LEFT] != -1:
+            diff = query[nodes[node, DIM]] - split[node]
+            if diff < 0.0:
+                near = nodes[node, LEFT]
+                far = nodes[node, RIGHT]
+            else:
+                near = nodes[node, RIGHT]
+                far = nodes[node, LEFT]
+            bound = diff * diff
+            if found < k or bound <= best_d2[k - 1]:
+                stack_node[top] = far
+                stack_bound[top] = bound
+                top += 1
+            node = near
+        p = nodes[node, HEAD]
+        while p != -1:
+            if active[p]:
+                d2 = 0.0
+                for c in range(dim):
+                    delta = coords[p, c] - query[c]
+                    d2 += delta * delta
+                if found < k or d2 < best_d2[k - 1] or (d2 == best_d2[k - 1] and p < best_i[k - 1]):
+                    j = found if found < k else k - 1
+                    while j > 0 and (best_d2[j - 1] > d2 or (best_d2[j - 1] == d2 and best_i[j - 1] > p)):
+                        best_d2[j] = best_d2[j - 1]
+                        best_i[j] = best_i[j - 1]
+                        j -= 1
+                    best_d2[j] = d2
+                    best_i[j] = p
+                    if found < k:
+                        found += 1
+            p = nxt[p]
+    return found
+
+
+@njit(cache=True)
+def within(coords, active, nxt, nodes, split, query, radius, stack_node, out):
+    """Indices of active points within ``radius`` of ``query`` into ``out``; returns how many.
+
+    Stops when ``out`` is full.
+    """
+    dim = coords.shape[1]
+    r2 = radius * radius
+    count = 0
+    stack_node[0] = 0
+    top = 1
+    while top > 0:
+        top -= 1
+        node = stack_node[top]
+        while nodes[node, LEFT] != -1:
+            diff = query[nodes[node, DIM]] - split[node]
+            if diff < 0.0:
+                near = nodes[node, LEFT]
+                far = nodes[node, RIGHT]
+            else:
+                near = nodes[node, RIGHT]
+                far = nodes[node, LEFT]
+            if diff * diff <= r2:
+                stack_node[top] = far
+                top += 1
+            node = near
+        p = nodes[node, HEAD]
+        while p != -1:
+            if active[p]:
+                d2 = 0.0
+                for c in range(dim):
+                    delta = coords[p, c] - query[c]
+                    d2 += delta * delta
+                if d2 <= r2:
+                    if count == out.shape[0]:
+                        return count
+                    out[count] = p
+                    count += 1
+            p = nxt[p]
+    return count

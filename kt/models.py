@@ -1,0 +1,209 @@
+"""The inverse model L^-1: an incremental weighted nearest-neighbour regressor (paper, IV-A).
+
+For a goal ``x_g`` (m,) it takes the k stored samples whose position is nearest and returns the
+weighted mean of their commands. Samples arrive one at a time (``partial_fit``); the index is the
+incremental k-d tree of ``kt.kdtree``, so insertion and prediction cost the same at 10^3 and 10^6
+samples.
+
+Weights: ``"distance"`` is inverse distance, ``w_i = s_i / |x_i - x_g|`` (scikit-learn's
+convention: if some neighbours sit exactly at the goal, only they count); ``"uniform"`` is
+``w_i = s_i``. ``s_i`` is the weight of the sample's group: 1 for the robot's own samples,
+``group_weights[1]`` for transferred ones (1 unless down-weighting is asked for).
+
+Samples can be retired (``retire``): they stay stored but no query sees them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from kt import kdtree
+
+OWN, TRANSFERRED = 0, 1
+WEIGHTS = ("distance", "uniform")
+
+
+@njit(cache=True)
+def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, distance_weighted,
+                group_weights, stack_node, stack_bound, best_d2, best_i, out):
+    """Weighted k-NN prediction for one goal into ``out`` (d,); returns the neighbours used."""
+    found = kdtree.knn(coords, active, nxt, nodes, split, goal, k, stack_node, stack_bound,
+                       best_d2, best_i)
+    if found == 0:
+        return 0
+    d = q_store.shape[1]
+    for c in range(d):
+        out[c] = 0.0
+    exact = distance_weighted and best_d2[0] == 0.0
+    total = 0.0
+    for j in range(found):
+        if exact and best_d2[j] != 0.0:
+            break
+        p = best_i[j]
+        w = group_weights[group[p]]
+        if distance_weighted and not exact:
+            w = w / np.sqrt(best_d2[j])
+        total += w
+        for c in range(d):
+            out[c] += w * q_store[p, c]
+    for c in range(d):
+        out[c] /= total
+    return found
+
+
+@njit(cache=True)
+def predict_many(q_store, coords, group, active, nxt, nodes, split, goals, k, distance_weighted,
+                 group_weights, out):
+    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
+    stack_bound = np.empty(kdtree.STACK_SIZE)
+    best_d2 = np.empty(k)
+    best_i = np.empty(k, dtype=np.int64)
+    for r in range(goals.shape[0]):
+        predict_one(q_store, coords, group, active, nxt, nodes, split, goals[r], k,
+                    distance_weighted, group_weights, stack_node, stack_bound, best_d2, best_i,
+                    out[r])
+
+
+@njit(cache=True)
+def insert_many(q_store, coords, group, active, nxt, nodes, split, state, q, x, group_id):
+    n = state[kdtree.N_POINTS]
+    for r in range(q.shape[0]):
+        q_store[n + r] = q[r]
+        coords[n + r] = x[r]
+        group[n + r] = group_id
+        active[n + r] = 1
+        kdtree.insert(coords, nxt, nodes, split, state, n + r)
+
+
+class NearestNeighbourInverse:
+    """Incremental weighted k-nearest-neighbour inverse model: positions (n, m) -> commands (n, d).
+
+    Parameters
+    ----------
+    k : neighbours averaged (at least 1).
+    weights : ``"distance"`` (inverse distance) or ``"uniform"``.
+    transfer_weight : weight of transferred samples relative to the robot's own (0 < w).
+    capacity : samples to allocate for at first; the arrays double as needed.
+    """
+
+    def __init__(self, k: int = 3, weights: str = "distance", transfer_weight: float = 1.0,
+                 capacity: int = 1024):
+        if int(k) != k or k < 1:
+            raise ValueError(f"k must be an integer >= 1, got {k!r}")
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        if not transfer_weight > 0:
+            raise ValueError(f"transfer_weight must be > 0, got {transfer_weight!r}")
+        self.k = int(k)
+        self.weights = weights
+        self.transfer_weight = float(transfer_weight)
+        self.capacity = int(capacity)
+        self._d = None
+
+    # -- storage -------------------------------------------------------------------------------
+    def _allocate(self, d: int, m: int) -> None:
+        self._d, self._m = d, m
+        self.coords_, self.nxt_, self.nodes_, self.split_, self.state_ = kdtree.new_tree(
+            self.capacity, m)
+        capacity = self.coords_.shape[0]
+        self.q_ = np.zeros((capacity, d))
+        self.group_ = np.zeros(capacity, dtype=np.int8)
+        self.active_ = np.zeros(capacity, dtype=np.uint8)
+        self.group_weights_ = np.array([1.0, self.transfer_weight])
+
+    def reserve(self, n_more: int) -> None:
+        """Make room for ``n_more`` further samples (amortised doubling)."""
+        n = self.n_stored
+        capacity = self.q_.shape[0]
+        if n + n_more > capacity:
+            new = max(2 * capacity, n + n_more)
+            self.q_ = _grown(self.q_, new)
+            self.coords_ = _grown(self.coords_, new)
+            self.nxt_ = _grown(self.nxt_, new, fill=-1)
+            self.group_ = _grown(self.group_, new)
+            self.active_ = _grown(self.active_, new)
+        nodes_needed = int(self.state_[kdtree.N_NODES]) + n_more // 2 + 64
+        if nodes_needed > self.nodes_.shape[0]:
+            new = max(2 * self.nodes_.shape[0], nodes_needed)
+            self.nodes_ = _grown(self.nodes_, new, fill=-1)
+            self.split_ = _grown(self.split_, new)
+
+    @property
+    def n_stored(self) -> int:
+        """Samples stored, retired ones included."""
+        return 0 if self._d is None else int(self.state_[kdtree.N_POINTS])
+
+    @property
+    def n_active(self) -> int:
+        """Samples a query can see."""
+        return 0 if self._d is None else int(self.active_[: self.n_stored].sum())
+
+    def count(self, group: int) -> int:
+        """Active samples of a group (``OWN`` or ``TRANSFERRED``)."""
+        if self._d is None:
+            return 0
+        n = self.n_stored
+        return int(((self.group_[:n] == group) & (self.active_[:n] == 1)).sum())
+
+    # -- learning ------------------------------------------------------------------------------
+    def partial_fit(self, q, x, group: int = OWN):
+        """Append samples ``q`` (n, d) radians and ``x`` (n, m) metres, in row order."""
+        q = np.ascontiguousarray(q, dtype=float)
+        x = np.ascontiguousarray(x, dtype=float)
+        if q.ndim != 2 or x.ndim != 2 or q.shape[0] != x.shape[0]:
+            raise ValueError(f"q (n, d) and x (n, m) must have the same rows, got {q.shape} and {x.shape}")
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(x))):
+            raise ValueError("q and x must be finite (no NaN or inf)")
+        if self._d is None:
+            self._allocate(q.shape[1], x.shape[1])
+        elif (q.shape[1], x.shape[1]) != (self._d, self._m):
+            raise ValueError(f"expected q (n, {self._d}) and x (n, {self._m}), got {q.shape} and {x.shape}")
+        if q.shape[0] == 0:
+            return self
+        self.reserve(q.shape[0])
+        insert_many(self.q_, self.coords_, self.group_, self.active_, self.nxt_, self.nodes_,
+                    self.split_, self.state_, q, x, group)
+        return self
+
+    def fit(self, q, x):
+        """Forget everything and learn from ``q`` (n, d), ``x`` (n, m)."""
+        self._d = None
+        return self.partial_fit(q, x)
+
+    def retire(self, indices) -> None:
+        """Hide stored samples (by insertion index) from every later query."""
+        self.active_[np.asarray(indices, dtype=np.int64)] = 0
+
+    def set_transfer_weight(self, weight: float) -> None:
+        if not weight > 0:
+            raise ValueError(f"transfer_weight must be > 0, got {weight!r}")
+        self.transfer_weight = float(weight)
+        if self._d is not None:
+            self.group_weights_[TRANSFERRED] = weight
+
+    def predict(self, x) -> np.ndarray:
+        """Commands (n, d) for goals ``x`` (n, m)."""
+        if self.n_active == 0:
+            raise RuntimeError("NearestNeighbourInverse has no samples: call partial_fit first")
+        x = np.ascontiguousarray(x, dtype=float)
+        if x.ndim != 2 or x.shape[1] != self._m:
+            raise ValueError(f"goals must have shape (n, {self._m}), got {x.shape}")
+        out = np.empty((x.shape[0], self._d))
+        predict_many(self.q_, self.coords_, self.group_, self.active_, self.nxt_, self.nodes_,
+                     self.split_, x, self.k, self.weights == "distance", self.group_weights_, out)
+        return out
+
+    def samples(self, active_only: bool = True):
+        """Stored ``(q, x, group)`` arrays in insertion order."""
+        n = self.n_stored
+        if n == 0:
+            return np.zeros((0, self._d or 0)), np.zeros((0, self._m if self._d else 0)), np.zeros(0, np.int8)
+        keep = self.active_[:n] == 1 if active_only else slice(None)
+        return self.q_[:n][keep], self.coords_[:n][keep], self.group_[:n][keep]
+
+
+def _grown(array: np.ndarray, rows: int, fill=0) -> np.ndarray:
+    grown = np.full((rows,) + array.shape[1:], fill, dtype=array.dtype)
+    grown[: array.shape[0]] = array
+    return grown

@@ -1,0 +1,178 @@
+"""The only reader and writer of ``results.csv`` (schema: INTERFACE.md).
+
+One row per evaluation. Writes are atomic: the rows go to a temporary file in the same
+directory, which is then renamed over ``results.csv``, so an interrupted run never leaves a
+truncated file. Beside it, ``results.json`` records the hash of the resolved config that produced
+the rows (and the run's wall time); it is renamed into place after the CSV, so a CSV whose
+``results.json`` names the same config is complete for that config (resume relies on this).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import pandas as pd
+
+RESULTS_NAME = "results.csv"
+META_NAME = "results.json"
+
+COLUMNS = (
+    "label",
+    "robot",
+    "transfer",
+    "transfer_at",
+    "threshold",
+    "seed",
+    "time",
+    "reaching_rate",
+    "mean_error",
+    "n_own",
+    "n_transferred",
+    "transfer_accuracy",
+    "reuse_fraction",
+    "experiment",
+)
+
+NUMERIC_COLUMNS = (
+    "transfer_at",
+    "threshold",
+    "seed",
+    "time",
+    "reaching_rate",
+    "mean_error",
+    "n_own",
+    "n_transferred",
+    "transfer_accuracy",
+    "reuse_fraction",
+)
+
+class ResultsError(ValueError):
+    """A results file is missing, truncated or does not follow the schema."""
+
+
+def _format(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ""
+        return repr(value)
+    return str(value)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_results(directory, rows, config_hash: str = "", meta: dict | None = None) -> Path:
+    """Write ``rows`` (dicts with the schema's columns) atomically to ``directory/results.csv``."""
+    directory = Path(directory)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for row in rows:
+        missing = set(COLUMNS) - set(row)
+        if missing:
+            raise ResultsError(f"a results row lacks the columns {sorted(missing)}")
+        writer.writerow([_format(row[c]) for c in COLUMNS])
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / RESULTS_NAME
+    _atomic_write_text(path, buffer.getvalue())
+    record = {"config_hash": config_hash, "rows": len(rows), **(meta or {})}
+    _atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def completed_config_hash(directory) -> str | None:
+    """The config hash recorded beside a finished ``results.csv``, or None if there is none."""
+    directory = Path(directory)
+    if not (directory / RESULTS_NAME).is_file():
+        return None
+    try:
+        record = json.loads((directory / META_NAME).read_text())
+    except (OSError, ValueError):
+        return None
+    value = record.get("config_hash") if isinstance(record, dict) else None
+    return value if isinstance(value, str) else None
+
+
+def read_results(path) -> pd.DataFrame:
+    """Read one results file; raise ``ResultsError`` naming the file when it is unusable."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{path}: no such results file")
+    try:
+        frame = pd.read_csv(
+            path, dtype={"label": str, "robot": str, "transfer": str, "experiment": str}
+        )
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        raise ResultsError(f"{path}: not a readable CSV ({error})") from None
+    missing = [c for c in COLUMNS if c not in frame.columns]
+    if missing:
+        raise ResultsError(f"{path}: missing columns {missing}")
+    if frame.empty:
+        raise ResultsError(f"{path}: holds no rows")
+    for column in NUMERIC_COLUMNS:
+        converted = pd.to_numeric(frame[column], errors="coerce")
+        if (converted.isna() & frame[column].notna()).any():
+            raise ResultsError(f"{path}: column {column!r} holds values that are not numbers")
+        frame[column] = converted
+    required = ["label", "seed", "time", "reaching_rate", "mean_error"]
+    incomplete = frame[required].isna().any(axis=1)
+    if incomplete.any():
+        raise ResultsError(
+            f"{path}: {int(incomplete.sum())} row(s) lack label, seed, time or reaching_rate "
+            "(truncated or edited file)"
+        )
+    frame["source_file"] = str(path)
+    return frame
+
+
+def find_results(directories) -> list[Path]:
+    """Every ``results.csv`` under the given directories (or files), sorted."""
+    found = []
+    for directory in directories:
+        directory = Path(directory)
+        if directory.is_file():
+            found.append(directory)
+        elif directory.is_dir():
+            found.extend(sorted(directory.rglob(RESULTS_NAME)))
+        else:
+            raise ResultsError(f"{directory}: no such directory")
+    return sorted(set(found))
+
+
+def load_all(directories) -> pd.DataFrame:
+    """Concatenate every readable results file under ``directories``.
+
+    Unusable files are skipped with a warning naming each one; no usable file at all is an error.
+    """
+    paths = find_results(directories)
+    if not paths:
+        raise ResultsError(f"no {RESULTS_NAME} found under {', '.join(map(str, directories))}")
+    frames = []
+    for path in paths:
+        try:
+            frames.append(read_results(path))
+        except ResultsError as error:
+            warnings.warn(f"skipping {error}", stacklevel=2)
+    if not frames:
+        raise ResultsError("none of the results files found is usable (see the warnings above)")
+    return pd.concat(frames, ignore_index=True)

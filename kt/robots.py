@@ -1,0 +1,142 @@
+"""Planar serial arms with revolute joints.
+
+A robot is data (link lengths in metres, joint limits in radians) plus pure vectorised
+kinematics. The sensory space is the end-effector position.
+
+| quantity | shape | unit |
+|---|---|---|
+| joint angles ``q`` | ``(n, d)`` | rad |
+| positions ``x`` | ``(n, 2)`` | m |
+
+Forward kinematics (paper, Section II; METHOD.md):
+``x = sum_i l_i [cos(q_1 + .. + q_i), sin(q_1 + .. + q_i)]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class PlanarArm:
+    """A planar arm: ``lengths`` (d,) metres and ``joint_limits`` (d, 2) radians."""
+
+    lengths: tuple
+    joint_limits: tuple
+
+    def __init__(self, lengths, joint_limits):
+        lengths = np.asarray(lengths, dtype=float).reshape(-1)
+        limits = np.asarray(joint_limits, dtype=float)
+        if lengths.size == 0:
+            raise ValueError("a PlanarArm needs at least one link length")
+        if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
+            raise ValueError(f"link lengths must be positive metres, got {lengths.tolist()}")
+        if limits.shape != (lengths.size, 2):
+            raise ValueError(
+                f"joint_limits must hold one [lower, upper] pair per link ({lengths.size}), "
+                f"got shape {limits.shape}"
+            )
+        if not np.all(np.isfinite(limits)) or np.any(limits[:, 0] >= limits[:, 1]):
+            raise ValueError(f"each joint limit needs lower < upper, got {limits.tolist()}")
+        object.__setattr__(self, "lengths", tuple(lengths.tolist()))
+        object.__setattr__(self, "joint_limits", tuple(map(tuple, limits.tolist())))
+
+    @property
+    def n_joints(self) -> int:
+        """d, the dimension of the motor space."""
+        return len(self.lengths)
+
+    @property
+    def n_sensory(self) -> int:
+        """m, the dimension of the sensory space (2 for a planar arm)."""
+        return 2
+
+    @property
+    def lengths_array(self) -> np.ndarray:
+        return np.asarray(self.lengths, dtype=float)
+
+    @property
+    def limits_array(self) -> np.ndarray:
+        """(d, 2) array of [lower, upper] joint limits."""
+        return np.asarray(self.joint_limits, dtype=float)
+
+    @property
+    def reach(self) -> float:
+        """Largest distance of the end effector from the base, metres."""
+        return float(sum(self.lengths))
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Forward kinematics L(q): (n, d) radians -> (n, 2) metres."""
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.n_joints:
+            raise ValueError(f"q must have shape (n, {self.n_joints}), got {q.shape}")
+        angles = np.cumsum(q, axis=1)
+        lengths = self.lengths_array
+        return np.stack([np.cos(angles) @ lengths, np.sin(angles) @ lengths], axis=1)
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """Clip commands to the joint limits."""
+        limits = self.limits_array
+        return np.clip(q, limits[:, 0], limits[:, 1])
+
+    def sample_joints(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n commands drawn uniformly within the joint limits: (n, d)."""
+        limits = self.limits_array
+        return rng.uniform(limits[:, 0], limits[:, 1], size=(n, self.n_joints))
+
+    def joint_grid(self, per_joint: int) -> np.ndarray:
+        """A regular grid over the joint limits, ``per_joint`` values per joint: (per_joint**d, d)."""
+        axes = [np.linspace(lo, hi, per_joint) for lo, hi in self.joint_limits]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        return np.stack([m.reshape(-1) for m in mesh], axis=1)
+
+
+@njit(cache=True, inline="always")
+def planar_forward_one(q, lengths, out):
+    """Forward kinematics of one command into ``out`` (2,); compiled for the exploration loop."""
+    angle = 0.0
+    x = 0.0
+    y = 0.0
+    for i in range(lengths.shape[0]):
+        angle += q[i]
+        x += lengths[i] * np.cos(angle)
+        y += lengths[i] * np.sin(angle)
+    out[0] = x
+    out[1] = y
+
+
+@dataclass(frozen=True)
+class RobotPair:
+    """The source (experienced) and target (new) robot of one experiment."""
+
+    name: str
+    source: PlanarArm
+    target: PlanarArm
+
+    def __post_init__(self):
+        if self.source.n_joints != self.target.n_joints:
+            raise ValueError(
+                f"robot pair {self.name!r}: source has {self.source.n_joints} joints, target has "
+                f"{self.target.n_joints}; kt maps motor spaces one to one (q_s = q_t)"
+            )
+
+
+def load_pair(name: str) -> RobotPair:
+    """The robot pair of ``conf/robot/NAME.yaml`` (the same file ``robot=NAME`` composes)."""
+    from importlib import resources
+
+    from omegaconf import OmegaConf
+
+    folder = resources.files("kt.conf") / "robot"
+    names = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    if name not in names:
+        raise ValueError(f"unknown robot {name!r}; valid robots: {', '.join(names)}")
+    data = OmegaConf.to_container(OmegaConf.load(str(folder / f"{name}.yaml")))
+    return RobotPair(
+        name=name,
+        source=PlanarArm(data["source"]["lengths"], data["source"]["joint_limits"]),
+        target=PlanarArm(data["target"]["lengths"], data["target"]["joint_limits"]),
+    )
