@@ -17,7 +17,7 @@ from typing import Any, Dict, List, Optional
 from kt.robots import PlanarArm, RobotPair
 
 TRANSFER_METHODS = ("none", "pa", "lpa")
-SOURCE_DATA = ("uniform", "correspondence")
+SOURCE_DATA = ("uniform", "babbling", "correspondence")
 WEIGHTS = ("distance", "uniform")
 GOAL_REGIONS = ("box", "workspace")
 
@@ -103,6 +103,7 @@ class TransferConfig:
     threshold: Optional[float] = None
     n_source: Optional[int] = None
     source_data: str = "uniform"
+    source_spread: float = 0.05
     c_min: float = 0.001
     n_min: Optional[int] = None
     max_components: int = 50
@@ -118,6 +119,8 @@ class TransferConfig:
             _check(self.n_source >= 1, "transfer.n_source", self.n_source, "it must be >= 1 or null (as many as a scratch run collects)")
         _check(self.source_data in SOURCE_DATA, "transfer.source_data", self.source_data,
                f"valid: {', '.join(SOURCE_DATA)}")
+        _check(math.isfinite(self.source_spread) and self.source_spread >= 0, "transfer.source_spread",
+               self.source_spread, "it must be a fraction of the joint range >= 0")
         _positive("transfer.c_min", self.c_min)
         if self.n_min is not None:
             _check(self.n_min >= 2, "transfer.n_min", self.n_min, "it must be an integer >= 2 or null (D + 1)")

@@ -44,16 +44,24 @@ def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarr
                 rng: np.random.Generator) -> np.ndarray:
     """Commands (n, d) of the source experience ``xi_s`` to transfer.
 
-    ``uniform``: uniform within the source's joint limits. ``correspondence``: resampled around the
-    correspondences' commands (a Gaussian of the explorer's noise), where the map was learned.
+    ``uniform``: uniform within the source's joint limits. ``babbling``: the source's own goal
+    babbling for n steps (its experience, explored the way the target explores). ``correspondence``:
+    resampled around the correspondences' commands (a Gaussian of ``source_spread`` x joint range),
+    where the map was learned.
     """
     n = settings.transfer.n_source or round(settings.schedule.duration * settings.explorer.rate)
     source = pair.source
     if settings.transfer.source_data == "uniform":
         return source.sample_joints(n, rng)
+    if settings.transfer.source_data == "babbling":
+        cfg = settings.explorer
+        model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights)
+        GoalBabbling.create(source, model, rng, noise=cfg.noise, goal_region=cfg.goal_region,
+                            goal_cell=cfg.goal_cell, motor_babbling=cfg.motor_babbling).explore(n)
+        return model.samples()[0]
     limits = source.limits_array
     picks = rng.integers(0, correspondences_q.shape[0], size=n)
-    sigma = settings.explorer.noise * (limits[:, 1] - limits[:, 0])
+    sigma = settings.transfer.source_spread * (limits[:, 1] - limits[:, 0])
     return source.clip(correspondences_q[picks] + rng.standard_normal((n, source.n_joints)) * sigma)
 
 

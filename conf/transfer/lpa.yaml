@@ -3,7 +3,7 @@
 method: lpa
 threshold: null
 n_source: null
-source_data: uniform
+source_data: correspondence
 # Split a cluster while its own correspondence RMSE exceeds c_min (z units: rad and m).
 # 1 mm is the Humanoids 2015 value.
 c_min: 0.001

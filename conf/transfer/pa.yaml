@@ -6,4 +6,4 @@ threshold: null
 # Source samples to transfer; null = as many as a scratch run collects (duration x rate).
 n_source: null
 # uniform: uniform over the source's joint limits (synthesised from its known kinematics).
-source_data: uniform
+source_data: correspondence
