@@ -1,0 +1,427 @@
+"""``kt-plot``: figures and the markdown report from every ``results.csv`` under some directories.
+
+The only module that imports matplotlib. Figures are drawn on ``matplotlib.figure.Figure``
+objects with the Agg canvas (no pyplot, no global state) and written atomically as PNG and PDF
+to ``OUT/figures/``; the report (``kt.report.build_report``) goes to ``OUT/report.md``.
+
+| figure file | experiment | content |
+|---|---|---|
+| ``fig2_task_spaces`` | (robot two_link) | reachable positions of source and target |
+| ``fig4a_task_spaces`` | (robot three_link) | the same for the three-link pair |
+| ``fig3a`` / ``fig3b`` | fig3a / fig3b | learning curves, PA / LPA transfer at 60..240 s |
+| ``fig4b`` | fig4 | learning curves, LPA transfer at 900 s |
+| ``fig5a`` | fig5 | learning curves per ground-truth threshold |
+| ``fig5b`` | fig5 | reaching rate against threshold at 20..100 % of the duration |
+| ``negative_transfer`` | negative_transfer | learning curves of every remedy |
+| ``EXPERIMENT_ROBOT`` | any other | learning curves |
+| ``task_spaces_ROBOT`` | (any other robot) | task spaces, if ``kt.robots.load_pair`` knows it |
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from kt import report
+from kt.results import META_NAME, RESULTS_NAME, ResultsError, find_results, load_all
+
+FORMATS = ("png", "pdf")
+PROTECTED_NAMES = (RESULTS_NAME, META_NAME)
+TASK_SPACE_FIGURES = {"two_link": "fig2_task_spaces", "three_link": "fig4a_task_spaces"}
+_BAND = "band: ±1 s.d."
+
+
+def _file_mode() -> int:
+    """Permissions of a newly created file under the current umask (mkstemp would give 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+class _Refused(Exception):
+    """kt-plot will not write where asked (it would overwrite an input)."""
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _new_figure(width=7.0, height=4.5) -> Figure:
+    figure = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def task_space_figure(pair, title: str, n: int = 6000, seed: int = 0) -> Figure:
+    """Scatter of the end-effector positions (m) of ``n`` random commands of source and target."""
+    rng = np.random.default_rng(seed)
+    figure = _new_figure(5.5, 5.0)
+    ax = figure.add_subplot()
+    arms = ((pair.source, "source", "tab:blue"), (pair.target, "target", "tab:orange"))
+    for arm, name, color in arms:
+        x = arm.forward(arm.sample_joints(n, rng))
+        lengths = ", ".join(f"{length:g}" for length in arm.lengths)
+        ax.scatter(x[:, 0], x[:, 1], s=2, alpha=0.25, color=color, linewidths=0,
+                   rasterized=True, label=f"{name} (links {lengths} m)")
+    ax.plot([0], [0], "k+", markersize=8)  # the base
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{title}\n(end-effector positions of {n} random commands, base at +)",
+                 fontsize="medium")
+    ax.grid(alpha=0.3)
+    legend = figure.legend(loc="outside lower center", ncols=2, markerscale=4, fontsize="small")
+    for handle in getattr(legend, "legend_handles", getattr(legend, "legendHandles", [])):
+        handle.set_alpha(1.0)
+    return figure
+
+
+def fig2_task_spaces(pair=None) -> Figure:
+    """Fig. 2: task spaces of the two-link robots."""
+    pair = pair or _load_pair("two_link")
+    return task_space_figure(pair, "Fig. 2: task spaces of the two-link robots")
+
+
+def fig4a_task_spaces(pair=None) -> Figure:
+    """Fig. 4a: task spaces of the three-link robots."""
+    pair = pair or _load_pair("three_link")
+    return task_space_figure(pair, "Fig. 4a: task spaces of the three-link robots", n=12000)
+
+
+def _load_pair(name):
+    from kt.robots import load_pair
+
+    return load_pair(name)
+
+
+def _band_title(counts) -> str:
+    counts = sorted(set(int(n) for n in counts))
+    seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}–{counts[-1]}"
+    return f"mean of {seeds} seeds, {_BAND}"
+
+
+def _sequential_colors(labels, cmap="viridis"):
+    from matplotlib import colormaps
+
+    values = np.linspace(0.0, 0.85, max(len(labels), 2))
+    return {label: colormaps[cmap](v) for label, v in zip(labels, values)}
+
+
+def _qualitative_colors(labels):
+    from matplotlib import colormaps
+
+    palette = colormaps["tab10"].colors
+    return {label: palette[i % len(palette)] for i, label in enumerate(labels)}
+
+
+def learning_curves(frame, experiment, title, robot=None, labels=None, colors=None,
+                    styles=None, mark_transfers=True) -> Figure | None:
+    """Reaching rate against exploration time: mean over seeds, band ±1 s.d., one curve per label.
+
+    ``labels`` (default: every label, ordered by ``report.conditions``) picks and orders curves;
+    ``scratch`` is black; ``colors``/``styles`` map label -> colour / line style. None when the
+    experiment has no rows.
+    """
+    table = report.conditions(frame, experiment, robot)
+    if table.empty:
+        return None
+    labels = [lab for lab in (labels or list(table.index)) if lab in table.index]
+    others = [lab for lab in labels if lab != report.REFERENCE]
+    colors = {**_qualitative_colors(others), **(colors or {}), report.REFERENCE: "black"}
+    stats = report.curve_stats(frame, experiment, robot)
+    many = len(labels) > 7
+    figure = _new_figure(9.5 if many else 7.0, 4.8)
+    ax = figure.add_subplot()
+    counts = [int(table.at[label, "seeds"]) for label in labels]
+    for label, n in zip(labels, counts):
+        curve = stats[stats["label"] == label].sort_values("time")
+        spread = curve["std"].fillna(0.0)
+        name = label if n == max(counts) else f"{label} (n={n})"  # an under-seeded condition
+        ax.plot(curve["time"], curve["mean"], color=colors[label], lw=1.8,
+                ls=(styles or {}).get(label, "-"), label=name)
+        ax.fill_between(curve["time"], curve["mean"] - spread, curve["mean"] + spread,
+                        color=colors[label], alpha=0.15, linewidth=0)
+        at = table.at[label, "transfer_at"]
+        if mark_transfers and label != report.REFERENCE and np.isfinite(at):
+            ax.axvline(at, color=colors[label], ls=":", lw=1.0, alpha=0.8)
+    ax.set_xlim(0, float(stats["time"].max()))
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("exploration time (s)")
+    ax.set_ylabel("reaching rate (error < 0.01 m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0)) if many else dict(loc="lower right")
+    ax.legend(title=_band_title(counts), fontsize="small", title_fontsize="small", **where)
+    return figure
+
+
+def _transfer_curve_figure(frame, experiment, transfer, title) -> Figure | None:
+    table = report.conditions(frame, experiment)
+    transfers = list(report.transfer_labels(frame, experiment, transfer).values())
+    rest = [lab for lab in table.index if lab != report.REFERENCE and lab not in transfers]
+    colors = _sequential_colors(transfers, "plasma")
+    return learning_curves(frame, experiment, title, labels=[report.REFERENCE, *transfers, *rest],
+                           colors=colors)
+
+
+def fig3a(frame) -> Figure | None:
+    """Fig. 3a: two-link learning curves, scratch and PA transfer at 60, 120, 180, 240 s."""
+    return _transfer_curve_figure(frame, "fig3a", "pa", "Fig. 3a: two-link robots, PA transfer")
+
+
+def fig3b(frame) -> Figure | None:
+    """Fig. 3b: two-link learning curves, scratch and LPA transfer at 60, 120, 180, 240 s."""
+    return _transfer_curve_figure(frame, "fig3b", "lpa", "Fig. 3b: two-link robots, LPA transfer")
+
+
+def fig4b(frame) -> Figure | None:
+    """Fig. 4b: three-link learning curves, scratch and LPA transfer at 900 s."""
+    return _transfer_curve_figure(frame, "fig4", "lpa", "Fig. 4b: three-link robots, LPA transfer")
+
+
+def fig5a(frame) -> Figure | None:
+    """Fig. 5a: three-link learning curves per ground-truth threshold, scratch, unfiltered LPA."""
+    thresholds = report.threshold_labels(frame, "fig5")
+    unfiltered = list(report.transfer_labels(frame, "fig5", "lpa").values())
+    colors = {lab: "tab:red" for lab in unfiltered}
+    colors.update(_sequential_colors(list(thresholds.values())))
+    styles = {lab: "--" for lab in unfiltered}
+    return learning_curves(frame, "fig5", "Fig. 5a: three-link robots, LPA with threshold filter",
+                           labels=[report.REFERENCE, *unfiltered, *thresholds.values()],
+                           colors=colors, styles=styles, mark_transfers=False)
+
+
+def fig5b(frame) -> Figure | None:
+    """Fig. 5b: reaching rate against threshold (log axis) at 20, 40, 60, 80, 100 % of the
+    duration; "none" is unfiltered LPA, dotted lines are scratch at the same time."""
+    thresholds = report.threshold_labels(frame, "fig5")
+    if not thresholds:
+        return None
+    unfiltered = list(report.transfer_labels(frame, "fig5", "lpa").values())
+    x = np.array(sorted(thresholds))
+    x_none = x.max() * 2.0
+    figure = _new_figure(7.5, 4.8)
+    ax = figure.add_subplot()
+    colors = _sequential_colors(list(report.FRACTIONS), "viridis")
+    handles = []
+    for i, (fraction, time) in enumerate(report.fraction_times(frame, "fig5")):
+        color = colors[fraction]
+        jitter = 10 ** (0.012 * (i - 2))  # spread the error bars on the log axis
+        found = [report.rate_at(frame, "fig5", thresholds[t], time) for t in x]
+        keep = [j for j, f in enumerate(found) if f is not None]
+        means = np.array([found[j][0] for j in keep])
+        sds = np.nan_to_num(np.array([found[j][1] for j in keep]))
+        ax.errorbar(x[keep] * jitter, means, yerr=sds, color=color, marker="o", ms=4, capsize=2,
+                    lw=1.5)
+        if unfiltered and (none := report.rate_at(frame, "fig5", unfiltered[0], time)):
+            ax.errorbar([x_none * jitter], [none[0]], yerr=[np.nan_to_num(none[1])], color=color,
+                        marker="s", ms=5, capsize=2)
+        if scratch := report.rate_at(frame, "fig5", report.REFERENCE, time):
+            ax.axhline(scratch[0], color=color, ls=":", lw=1.2)
+        label = f"{fraction:.0%} ({time:g} s)"
+        handles.append(Line2D([], [], color=color, marker="o", label=label))
+    handles += [Line2D([], [], color="gray", marker="o", label="thresholded LPA"),
+                Line2D([], [], color="gray", marker="s", ls="none", label="none = unfiltered LPA"),
+                Line2D([], [], color="gray", ls=":", label="scratch")]
+    ticks = [*x, x_none] if unfiltered else list(x)
+    ax.set_xscale("log")
+    ax.set_xticks(ticks, [f"{t:g}" for t in x] + (["none"] if unfiltered else []))
+    ax.minorticks_off()
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("transfer threshold (m, log scale)")
+    ax.set_ylabel("reaching rate (error < 0.01 m)")
+    ax.set_title("Fig. 5b: three-link robots, threshold at fractions of the total time")
+    ax.grid(alpha=0.3)
+    counts = report.curve_stats(frame, "fig5")["n"]
+    title = f"time: {_band_title(counts)}".replace("band", "bars")
+    ax.legend(handles=handles, title=title, fontsize="small",
+              title_fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return figure
+
+
+def negative_transfer(frame) -> Figure | None:
+    """Learning curves of every label of the negative_transfer experiment."""
+    styles = {"lpa@900": "-.", report.ORACLE: "--"}
+    return learning_curves(frame, "negative_transfer",
+                           "Negative transfer: three-link robots, remedies vs oracle",
+                           styles=styles)
+
+
+def custom_figure(frame, experiment, robot) -> Figure | None:
+    """Learning curves of one (experiment, robot) of any experiment without its own figure."""
+    return learning_curves(frame, experiment, f"{experiment}: {robot}", robot=robot)
+
+
+EXPERIMENT_FIGURES = {
+    "fig3a": (("fig3a", fig3a),),
+    "fig3b": (("fig3b", fig3b),),
+    "fig4": (("fig4b", fig4b),),
+    "fig5": (("fig5a", fig5a), ("fig5b", fig5b)),
+    "negative_transfer": (("negative_transfer", negative_transfer),),
+}
+
+
+def figure_jobs(frame, all_task_spaces=False) -> list[tuple[str, object]]:
+    """``(file stem, zero-argument figure builder)`` for everything the rows call for."""
+    robots = set(frame["robot"])
+    paper = {"two_link": fig2_task_spaces, "three_link": fig4a_task_spaces}
+    jobs = [(TASK_SPACE_FIGURES[r], paper[r]) for r in paper if all_task_spaces or r in robots]
+    for robot in sorted(robots - set(paper)):
+        jobs.append((_stem(f"task_spaces_{robot}"), lambda r=robot: _other_task_spaces(r)))
+    done = set()
+    for experiment, robot in report.experiments(frame):
+        if experiment in EXPERIMENT_FIGURES:
+            if experiment not in done:
+                jobs += [(stem, lambda f=function: f(frame))
+                         for stem, function in EXPERIMENT_FIGURES[experiment]]
+                done.add(experiment)
+        else:
+            jobs.append((_stem(f"{experiment}_{robot}"),
+                         lambda e=experiment, r=robot: custom_figure(frame, e, r)))
+    return jobs
+
+
+def _stem(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def _other_task_spaces(robot: str) -> Figure | None:
+    """Task spaces of a robot pair the paper does not have; None (with a warning) if unknown."""
+    try:
+        pair = _load_pair(robot)
+    except ValueError as error:
+        _say(f"warning: no task-space figure for robot {robot!r}: {error}")
+        return None
+    return task_space_figure(pair, f"Task spaces of the {robot} robots")
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _check_target(path: Path, inputs: set[Path]) -> None:
+    if path.name in PROTECTED_NAMES or path.resolve() in inputs:
+        raise _Refused(f"refusing to write {path}: it is (or would be) a results file; "
+                       "choose another --out directory")
+
+
+def _atomic_write(path: Path, write, inputs: set[Path]) -> None:
+    """Write via ``write(temp_path)`` into the target's directory, then rename over ``path``."""
+    _check_target(path, inputs)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_figure(figure: Figure, directory: Path, stem: str, inputs=frozenset()) -> list[Path]:
+    """Write ``figure`` as ``directory/stem.png`` and ``.pdf`` atomically; return the paths."""
+    paths = []
+    for fmt in FORMATS:
+        path = directory / f"{stem}.{fmt}"
+        _atomic_write(path, lambda tmp, f=fmt: figure.savefig(tmp, format=f, dpi=150), set(inputs))
+        paths.append(path)
+    return paths
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="kt-plot",
+        description="Find every results.csv under the directories; write figures (PNG, PDF) to "
+                    "OUT/figures/ and the markdown report to OUT/report.md.")
+    parser.add_argument("dirs", nargs="*", default=["outputs"], metavar="DIR",
+                        help="directories (or results.csv files) to search (default: outputs)")
+    parser.add_argument("--out", default="outputs", metavar="DIR",
+                        help="where figures/ and report.md go (default: outputs)")
+    parser.add_argument("--all-task-spaces", action="store_true",
+                        help="draw the task spaces of both robot pairs, not only those in the data")
+    return parser
+
+
+def _say(message: str) -> None:
+    print(f"kt-plot: {message}", file=sys.stderr)
+
+
+def _load(dirs) -> tuple[object, list[str]]:
+    """Rows of every usable file and the messages naming the unusable ones."""
+    present = [d for d in dirs if Path(d).exists()]
+    for missing in sorted(set(dirs) - set(present)):
+        _say(f"warning: {missing}: no such directory")
+    if not present:
+        raise ResultsError(f"none of the directories {', '.join(map(str, dirs))} exists")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            frame = load_all(present)
+        finally:  # name the unusable files even when none is usable
+            skipped = [str(w.message) for w in caught]
+            for message in skipped:
+                _say(f"warning: {message}")
+    return frame, skipped
+
+
+def main(argv=None) -> int:
+    """``kt-plot [DIR ...] [--out DIR]``; returns the exit code (0 ok, 1 a figure failed, 2 no
+    usable data or a refused output)."""
+    args = _parser().parse_args(argv)
+    out = Path(args.out)
+    try:
+        inputs = {p.resolve() for p in find_results([d for d in args.dirs if Path(d).exists()])}
+        if out.is_file() or out.name in PROTECTED_NAMES or out.resolve() in inputs:
+            raise _Refused(f"refusing --out {out}: it is a file (maybe an input results file), "
+                           "not a directory for figures/ and report.md")
+        _check_target(out / "report.md", inputs)
+        loaded, skipped = _load(args.dirs)
+    except (ResultsError, _Refused) as error:
+        _say(f"error: {error}")
+        return 2
+    frame, notes = report.prepare(loaded)
+    for note in notes:
+        _say(f"warning: {note}")
+    for experiment, label, n, most in report.under_seeded(frame):
+        _say(f"warning: partial sweep: {experiment} / {label} has {n} seed(s), fewer than the "
+             f"{most} of the most-seeded condition; plotting what is there")
+    written, failed = [], 0
+    for stem, build in figure_jobs(frame, args.all_task_spaces):
+        try:
+            figure = build()
+            if figure is not None:
+                written += [p.name for p in save_figure(figure, out / "figures", stem, inputs)]
+        except _Refused as error:
+            _say(f"error: {error}")
+            return 2
+        except Exception as error:  # one broken figure must not cost the report
+            _say(f"error: could not draw {stem}: {type(error).__name__}: {error}")
+            failed += 1
+    text = report.build_report(frame, skipped=skipped, figures=written)
+    try:
+        _atomic_write(out / "report.md", lambda tmp: Path(tmp).write_text(text + "\n"), inputs)
+    except _Refused as error:
+        _say(f"error: {error}")
+        return 2
+    print(f"kt-plot: read {frame['source_file'].nunique()} results file(s), skipped "
+          f"{len(skipped)}; wrote {len(written)} figure file(s) to {out / 'figures'} and "
+          f"{out / 'report.md'}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

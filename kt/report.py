@@ -1,0 +1,844 @@
+"""The markdown report and claims check, computed from ``results.csv`` rows.
+
+Pure pandas/numpy (no plotting, no file I/O): ``kt.plot`` reads the files with
+``kt.results.load_all``, calls :func:`build_report` and writes the text.
+
+Conventions used by every number here:
+
+- a *condition* is one ``(experiment, robot, label)``; its seeds are its independent runs;
+- curves are the mean over seeds, spread is the sample standard deviation (``ddof=1``);
+- a difference between a transfer condition and ``scratch`` is *paired by seed* (same seed,
+  same random numbers before the transfer): the mean of the per-seed differences and its
+  standard error ``s.d.(differences) / sqrt(n)``;
+- "at time t" means the latest evaluation at or before ``t``; "at the transfer" means the first
+  evaluation at or after the transfer time (an evaluation at the transfer time sees the model
+  after the transfer, INTERFACE.md);
+- transfer accuracy and reuse fraction are one number per run (constant after the transfer):
+  the per-seed mean of the non-empty values.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+REFERENCE = "scratch"
+ORACLE = "lpa@900 thr=0.005"  # the paper's ground-truth filter at its best threshold (Fig. 5)
+FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # Fig. 5b: fractions of the total time
+TABLE_STEP = {"two_link": 120.0, "three_link": 600.0}  # seconds between report-table columns
+NEGATIVE_TRANSFER_TIMES = (1800.0, 3000.0, 5000.0)
+PAPER_REUSE = {0.001: 0.321, 0.005: 0.826, 0.01: 0.9275, 0.02: 0.9825, 0.05: 0.9979}
+PAPER_ACCURACY_THREE_LINK = 0.9275
+ACCURACY_AIM = 0.95  # the project's aim for LPA transfer accuracy at 0.01 m
+ACCURACY_TOLERANCE = 0.025  # "about 92.75 %": within 2.5 percentage points
+REUSE_TOLERANCE = 0.05  # reuse fractions match the paper within 5 percentage points
+LIFT_TARGET = 0.15  # issue target: LPA at 180 s lifts the rate at 180 s by >= 0.15
+KEEP_ORACLE_LIFT = 0.8  # negative-transfer criterion 1: keep >= 80 % of the oracle's lift
+MAX_DIP = 0.01  # negative-transfer criterion 2: never more than 0.01 below scratch
+
+REPRODUCED = "reproduced"
+NOT_REPRODUCED = "not reproduced"
+MISSING = "not measured (data missing)"
+
+EXPECTED_LABELS = {
+    "fig3a": ["scratch", "pa@60", "pa@120", "pa@180", "pa@240"],
+    "fig3b": ["scratch", "lpa@60", "lpa@120", "lpa@180", "lpa@240"],
+    "fig4": ["scratch", "lpa@900"],
+    "fig5": ["scratch", "lpa@900"] + [f"lpa@900 thr={t:g}" for t in PAPER_REUSE],
+    "negative_transfer": ["scratch", "lpa@900", ORACLE],
+}
+
+_KEY = ["experiment", "robot", "label", "seed", "time"]
+_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Paired:
+    """A paired-by-seed difference ``label - reference`` at one evaluation time (seconds)."""
+
+    mean: float
+    se: float  # NaN with a single seed
+    n: int
+    time: float
+
+    @property
+    def se_or_zero(self) -> float:
+        return 0.0 if math.isnan(self.se) else self.se
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One row of a claims-check table."""
+
+    key: str
+    claim: str
+    paper: str
+    measured: str
+    verdict: str
+
+
+class _Missing(Exception):
+    """The data a claim needs is absent; the message says what is missing."""
+
+
+# --------------------------------------------------------------------------- data helpers
+
+
+def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """Normalise loaded rows; return them with notes about anything changed.
+
+    Empty ``experiment`` becomes ``custom``, empty ``robot`` ``unknown``, empty ``transfer``
+    ``none``. Rows repeating an ``(experiment, robot, label, seed, time)`` (the same run found in
+    two directories) keep the last file in path order. Idempotent.
+    """
+    frame = frame.copy()
+    for column, default in (("experiment", "custom"), ("robot", "unknown"), ("transfer", "none")):
+        values = frame[column].astype("string").str.strip()
+        frame[column] = values.mask(values.isna() | (values == ""), default).astype(str)
+    frame["label"] = frame["label"].astype(str).str.strip()
+    if "source_file" not in frame.columns:
+        frame["source_file"] = "<memory>"
+    notes = []
+    frame = frame.sort_values("source_file", kind="stable")
+    repeated = frame.duplicated(_KEY, keep="last")
+    if repeated.any():
+        twice = frame[repeated]
+        labels = sorted(set(twice["experiment"] + " / " + twice["label"]))
+        notes.append(
+            f"{int(repeated.sum())} evaluation row(s) appear in more than one results file "
+            f"({', '.join(labels)}); kept the rows of the last file in path order"
+        )
+        frame = frame[~repeated]
+    return frame.sort_values(_KEY).reset_index(drop=True), notes
+
+
+def _select(frame, experiment, robot=None, label=None) -> pd.DataFrame:
+    mask = frame["experiment"] == experiment
+    if robot is not None:
+        mask &= frame["robot"] == robot
+    if label is not None:
+        mask &= frame["label"] == label
+    return frame[mask]
+
+
+def experiments(frame) -> list[tuple[str, str]]:
+    """The ``(experiment, robot)`` pairs present: known presets first, then the rest sorted."""
+    pairs = frame[["experiment", "robot"]].drop_duplicates().itertuples(index=False)
+    order = list(EXPECTED_LABELS)
+    return sorted(
+        (tuple(p) for p in pairs),
+        key=lambda p: (order.index(p[0]) if p[0] in order else len(order), p[0], p[1]),
+    )
+
+
+def _first(values: pd.Series):
+    values = values.dropna()
+    return values.iloc[0] if len(values) else np.nan
+
+
+def conditions(frame, experiment, robot=None) -> pd.DataFrame:
+    """One row per label of ``experiment``: transfer, transfer_at, threshold, seeds; ordered.
+
+    Order: ``scratch`` first, then by transfer time, unfiltered before thresholded, by threshold,
+    by label.
+    """
+    rows = _select(frame, experiment, robot)
+    if rows.empty:
+        return pd.DataFrame(columns=["transfer", "transfer_at", "threshold", "seeds"])
+    table = rows.groupby("label").agg(
+        transfer=("transfer", _first),
+        transfer_at=("transfer_at", _first),
+        threshold=("threshold", _first),
+        seeds=("seed", "nunique"),
+    )
+    order = sorted(
+        table.index,
+        key=lambda label: (
+            label != REFERENCE,
+            _nan_last(table.at[label, "transfer_at"]),
+            not math.isnan(table.at[label, "threshold"]),
+            _nan_last(table.at[label, "threshold"]),
+            label,
+        ),
+    )
+    return table.loc[order]
+
+
+def _nan_last(value) -> float:
+    return math.inf if value is None or math.isnan(value) else float(value)
+
+
+def seed_counts(frame) -> pd.DataFrame:
+    """Seeds and last evaluation time per condition: experiment, robot, label, seeds, last_time."""
+    table = frame.groupby(["experiment", "robot", "label"]).agg(
+        seeds=("seed", "nunique"), last_time=("time", "max")
+    )
+    return table.reset_index()
+
+
+def under_seeded(frame) -> list[tuple[str, str, int, int]]:
+    """``(experiment, label, seeds, most)`` for conditions with fewer seeds than the most-seeded
+    condition of the same experiment."""
+    counts = seed_counts(frame)
+    found = []
+    for experiment, group in counts.groupby("experiment", sort=True):
+        most = int(group["seeds"].max())
+        for row in group.itertuples():
+            if row.seeds < most:
+                found.append((experiment, row.label, int(row.seeds), most))
+    return found
+
+
+def missing_labels(frame) -> list[tuple[str, str]]:
+    """``(experiment, label)`` of a paper preset's conditions that no file holds."""
+    found = []
+    for experiment, labels in EXPECTED_LABELS.items():
+        present = set(_select(frame, experiment)["label"])
+        if present:
+            found.extend((experiment, label) for label in labels if label not in present)
+    return found
+
+
+def time_at_or_before(times, t):
+    """The latest of ``times`` at or before ``t`` seconds, or None."""
+    times = np.asarray(times, dtype=float)
+    eligible = times[times <= t + _TOL]
+    return float(eligible.max()) if eligible.size else None
+
+
+def time_at_or_after(times, t):
+    """The earliest of ``times`` at or after ``t`` seconds, or None."""
+    times = np.asarray(times, dtype=float)
+    eligible = times[times >= t - _TOL]
+    return float(eligible.min()) if eligible.size else None
+
+
+def duration(frame, experiment, robot=None) -> float:
+    """The last evaluation time of ``experiment`` (seconds)."""
+    return float(_select(frame, experiment, robot)["time"].max())
+
+
+def curve_stats(frame, experiment, robot=None, column="reaching_rate") -> pd.DataFrame:
+    """Mean, s.d. (ddof=1) and seed count of ``column`` per label and time.
+
+    Returns columns ``label, time, mean, std, n``; ``std`` is NaN for a single seed.
+    """
+    rows = _select(frame, experiment, robot)
+    stats = rows.groupby(["label", "time"])[column].agg(mean="mean", std="std", n="count")
+    return stats.reset_index()
+
+
+def rate_at(frame, experiment, label, time, robot=None, column="reaching_rate"):
+    """``(mean, sd, n, actual_time)`` of ``column`` at the latest evaluation at or before
+    ``time``, or None when the label or the time is absent."""
+    rows = _select(frame, experiment, robot, label)
+    actual = time_at_or_before(rows["time"].unique(), time) if len(rows) else None
+    if actual is None:
+        return None
+    values = rows.loc[np.isclose(rows["time"], actual), column].dropna()
+    if values.empty:
+        return None
+    return float(values.mean()), float(values.std(ddof=1)), int(values.size), actual
+
+
+def paired_difference(
+    frame, experiment, label, time, reference=REFERENCE, column="reaching_rate", robot=None
+):
+    """Paired-by-seed ``label - reference`` of ``column`` at the latest evaluation at or before
+    ``time`` that both conditions hold; None when either is absent.
+
+    Only seeds present in both conditions count (``n``); the standard error is
+    ``s.d.(differences, ddof=1) / sqrt(n)``.
+    """
+    rows = _select(frame, experiment, robot)
+    own, ref = rows[rows["label"] == label], rows[rows["label"] == reference]
+    if own.empty or ref.empty:
+        return None
+    actual = time_at_or_before(np.intersect1d(own["time"].unique(), ref["time"].unique()), time)
+    if actual is None:
+        return None
+
+    def at(part):
+        part = part[np.isclose(part["time"], actual)]
+        return part.set_index(["robot", "seed"])[column]
+
+    joined = pd.concat([at(own), at(ref)], axis=1, join="inner", keys=["own", "ref"]).dropna()
+    if joined.empty:
+        return None
+    diff = joined["own"] - joined["ref"]
+    n = int(diff.size)
+    se = float(diff.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return Paired(mean=float(diff.mean()), se=se, n=n, time=actual)
+
+
+def paired_curve(frame, experiment, label, reference=REFERENCE, column="reaching_rate",
+                 robot=None) -> pd.DataFrame:
+    """Paired-by-seed ``label - reference`` at every evaluation time both hold.
+
+    Columns ``time, mean, se, n`` (as :func:`paired_difference`, one row per time), by time.
+    """
+    rows = _select(frame, experiment, robot)
+    key = ["robot", "seed", "time"]
+    own = rows[rows["label"] == label].set_index(key)[column]
+    ref = rows[rows["label"] == reference].set_index(key)[column]
+    joined = pd.concat([own, ref], axis=1, join="inner", keys=["own", "ref"]).dropna()
+    diff = (joined["own"] - joined["ref"]).groupby(level="time")
+    curve = diff.agg(mean="mean", sd="std", n="count").reset_index()
+    curve["se"] = curve["sd"] / np.sqrt(curve["n"])
+    return curve[["time", "mean", "se", "n"]].sort_values("time").reset_index(drop=True)
+
+
+def per_seed(frame, experiment, label, column, robot=None) -> pd.Series:
+    """One value per seed: the mean of the non-empty ``column`` values of each run."""
+    rows = _select(frame, experiment, robot, label)
+    return rows.groupby("seed")[column].mean().dropna()
+
+
+def transfer_labels(frame, experiment, transfer) -> dict[float, str]:
+    """``{transfer time: label}`` of the unfiltered ``transfer`` conditions of ``experiment``.
+
+    Several labels at one time: the canonical ``{transfer}@{T}`` wins, else the first in order.
+    """
+    table = conditions(frame, experiment)
+    if table.empty:
+        return {}
+    chosen = table[(table["transfer"] == transfer) & table["threshold"].isna()]
+    found: dict[float, str] = {}
+    for label, row in chosen.iterrows():
+        if math.isnan(row["transfer_at"]):
+            continue
+        at = float(row["transfer_at"])
+        if at not in found or label == f"{transfer}@{at:g}":
+            found[at] = label
+    return dict(sorted(found.items()))
+
+
+def threshold_labels(frame, experiment) -> dict[float, str]:
+    """``{threshold (m): label}`` of the filtered conditions of ``experiment``."""
+    table = conditions(frame, experiment)
+    if table.empty:
+        return {}
+    chosen = table[table["threshold"].notna()]
+    return {float(row["threshold"]): label for label, row in chosen.iterrows()}
+
+
+def transfer_time(frame, experiment, label) -> float | None:
+    """The transfer time (s) of ``label``: its ``transfer_at`` column, else ``@T`` in the label."""
+    value = _first(_select(frame, experiment, label=label)["transfer_at"])
+    if not (isinstance(value, float) and math.isnan(value)):
+        return float(value)
+    match = re.search(r"@(\d+(?:\.\d+)?)", label)
+    return float(match.group(1)) if match else None
+
+
+# --------------------------------------------------------------------------- formatting
+
+
+def _fmt_stat(mean, sd, n=None, percent=False, digits=None) -> str:
+    scale, default, unit = (100.0, 1, " %") if percent else (1.0, 3, "")
+    digits = default if digits is None else digits
+    text = f"{mean * scale:.{digits}f}"
+    text += f" ± {sd * scale:.{digits}f}{unit}" if not math.isnan(sd) else f"{unit} (1 seed)"
+    return text if n is None else f"{text} (n={n})"
+
+
+def _fmt_paired(p: Paired) -> str:
+    se = f"{p.se:.3f} s.e." if not math.isnan(p.se) else "no s.e. (1 seed)"
+    return f"{p.mean:+.3f} ± {se} (n={p.n})"
+
+
+def _fmt_series(values: pd.Series, percent=True, digits=None) -> str:
+    return _fmt_stat(float(values.mean()), float(values.std(ddof=1)), int(values.size), percent,
+                     digits)
+
+
+def _md_table(header, rows) -> str:
+    def cell(value):
+        return str(value).replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(map(cell, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(map(cell, row)) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _verdict(ok: bool) -> str:
+    return REPRODUCED if ok else NOT_REPRODUCED
+
+
+# --------------------------------------------------------------------------- claim helpers
+
+
+def _need(frame, experiment):
+    if not (frame["experiment"] == experiment).any():
+        raise _Missing(f"no {experiment} results")
+
+
+def _need_transfers(frame, experiment, transfer) -> dict[float, str]:
+    _need(frame, experiment)
+    found = transfer_labels(frame, experiment, transfer)
+    if not found:
+        raise _Missing(f"{experiment} has no {transfer}@T condition")
+    return found
+
+
+def _need_label(labels: dict, key, experiment):
+    if key not in labels:
+        raise _Missing(f"{experiment} has no condition for {key:g}")
+    return labels[key]
+
+
+def _paired(frame, experiment, label, time, reference=REFERENCE) -> Paired:
+    found = paired_difference(frame, experiment, label, time, reference)
+    if found is None:
+        raise _Missing(f"{experiment}: no paired {label} / {reference} rows at {time:g} s")
+    return found
+
+
+def _lift(frame, experiment, label, at=None) -> Paired:
+    """Paired ``label - scratch`` at the first evaluation at or after the transfer."""
+    at = transfer_time(frame, experiment, label) if at is None else at
+    if at is None:
+        raise _Missing(f"{experiment}: {label} has no transfer time")
+    when = time_at_or_after(_select(frame, experiment, label=label)["time"].unique(), at)
+    if when is None:
+        raise _Missing(f"{experiment}: {label} has no evaluation after its transfer at {at:g} s")
+    return _paired(frame, experiment, label, when)
+
+
+def _final(frame, experiment, label, reference=REFERENCE) -> Paired:
+    return _paired(frame, experiment, label, duration(frame, experiment), reference)
+
+
+def _each(found: dict, text, prefix="T=", unit="s") -> str:
+    """``"T=60 s: ...; T=120 s: ..."`` for a dict keyed by seconds (or another ``unit``)."""
+    return "; ".join(f"{prefix}{key:g} {unit}: {text(value)}" for key, value in found.items())
+
+
+def _accuracy(frame, experiment, label) -> pd.Series:
+    values = per_seed(frame, experiment, label, "transfer_accuracy")
+    if values.empty:
+        raise _Missing(f"{experiment}: {label} has no transfer_accuracy")
+    return values
+
+
+def fraction_times(frame, experiment) -> list[tuple[float, float]]:
+    """``(fraction, evaluation time)`` for Fig. 5b: the latest evaluation at or before each
+    fraction of the duration."""
+    times = _select(frame, experiment)["time"].unique()
+    total = duration(frame, experiment)
+    pairs = [(f, time_at_or_before(times, f * total)) for f in FRACTIONS]
+    return [(f, t) for f, t in pairs if t is not None]
+
+
+def _best_threshold(frame, experiment, time) -> tuple[float, str, float]:
+    """``(threshold, label, mean rate)`` of the best thresholded condition at ``time``."""
+    best = None
+    for threshold, label in threshold_labels(frame, experiment).items():
+        found = rate_at(frame, experiment, label, time)
+        if found is not None and (best is None or found[0] > best[2]):
+            best = (threshold, label, found[0])
+    if best is None:
+        raise _Missing(f"{experiment} has no thresholded condition at {time:g} s")
+    return best
+
+
+# --------------------------------------------------------------------------- claims: two-link
+
+
+def _claim_lpa_boost(frame):
+    labels = _need_transfers(frame, "fig3b", "lpa")
+    lifts = {t: _lift(frame, "fig3b", lab) for t, lab in labels.items()}
+    return _each(lifts, _fmt_paired), all(p.mean > 0 for p in lifts.values())
+
+
+def _claim_lift_target(frame):
+    label = _need_label(_need_transfers(frame, "fig3b", "lpa"), 180.0, "fig3b")
+    lift = _lift(frame, "fig3b", label)
+    return f"{label} at {lift.time:g} s: {_fmt_paired(lift)}", lift.mean >= LIFT_TARGET
+
+
+def _claim_late_final(frame):
+    late = {t: lab for t, lab in _need_transfers(frame, "fig3b", "lpa").items() if t >= 180}
+    if not late:
+        raise _Missing("fig3b has no lpa@T with T >= 180 s")
+    finals = {t: _final(frame, "fig3b", lab) for t, lab in late.items()}
+    return _each(finals, _fmt_paired), all(p.mean >= -p.se_or_zero for p in finals.values())
+
+
+def _claim_early_final(frame):
+    early = {t: lab for t, lab in _need_transfers(frame, "fig3b", "lpa").items() if t in (60, 120)}
+    if not early:
+        raise _Missing("fig3b has neither lpa@60 nor lpa@120")
+    finals = {t: _final(frame, "fig3b", lab) for t, lab in early.items()}
+    return _each(finals, _fmt_paired), all(p.mean <= p.se_or_zero for p in finals.values())
+
+
+def _claim_pa_smaller_lift(frame):
+    pa = _need_transfers(frame, "fig3a", "pa")
+    lpa = _need_transfers(frame, "fig3b", "lpa")
+    common = sorted(set(pa) & set(lpa))
+    if not common:
+        raise _Missing("fig3a and fig3b share no transfer time")
+    pairs = {t: (_lift(frame, "fig3a", pa[t]), _lift(frame, "fig3b", lpa[t])) for t in common}
+    text = _each(pairs, lambda p: f"PA {p[0].mean:+.3f} vs LPA {p[1].mean:+.3f}")
+    return text, all(p.mean < q.mean for p, q in pairs.values())
+
+
+def _claim_pa_degrades(frame):
+    labels = _need_transfers(frame, "fig3a", "pa")
+    finals = {t: _final(frame, "fig3a", lab) for t, lab in labels.items()}
+    return _each(finals, _fmt_paired), all(p.mean < 0 for p in finals.values())
+
+
+def _claim_two_link_accuracy(frame):
+    label = _need_label(_need_transfers(frame, "fig3b", "lpa"), 180.0, "fig3b")
+    values = _accuracy(frame, "fig3b", label)
+    return f"{label}: {_fmt_series(values)}", values.mean() >= ACCURACY_AIM
+
+
+# --------------------------------------------------------------------------- claims: three-link
+
+
+def _fig4_label(frame) -> str:
+    found = _need_transfers(frame, "fig4", "lpa")
+    return found.get(900.0, next(iter(found.values())))
+
+
+def _claim_fig4_boost(frame):
+    label = _fig4_label(frame)
+    lift = _lift(frame, "fig4", label)
+    return f"{label} at {lift.time:g} s: {_fmt_paired(lift)}", lift.mean > 0
+
+
+def _claim_fig4_degrades(frame):
+    label = _fig4_label(frame)
+    at = transfer_time(frame, "fig4", label)
+    curve = paired_curve(frame, "fig4", label)
+    below = curve[(curve["time"] >= at - _TOL) & (curve["mean"] < 0)]
+    crossing = float(below["time"].iloc[0]) if len(below) else None
+    final = _final(frame, "fig4", label)
+    when = "never" if crossing is None else f"{crossing:g} s"
+    text = f"{label} first below scratch: {when}; final ({final.time:g} s): {_fmt_paired(final)}"
+    return text, final.mean < 0 and crossing is not None and crossing > at + _TOL
+
+
+def _claim_fig4_accuracy(frame):
+    label = _fig4_label(frame)
+    values = _accuracy(frame, "fig4", label)
+    close = abs(values.mean() - PAPER_ACCURACY_THREE_LINK) <= ACCURACY_TOLERANCE
+    return f"{label}: {_fmt_series(values)}", close
+
+
+def _claim_fig4_accuracy_aim(frame):
+    label = _fig4_label(frame)
+    values = _accuracy(frame, "fig4", label)
+    return f"{label}: {_fmt_series(values)}", values.mean() >= ACCURACY_AIM
+
+
+def _claim_reuse(frame):
+    _need(frame, "fig5")
+    rows = reuse_rows(frame)
+    measured = [r for r in rows if r[3] is not None]
+    if not measured:
+        raise _Missing("fig5 has no reuse_fraction for the paper's thresholds")
+    text = "; ".join(f"{r[0]:g} m: {r[2]}" for r in measured)
+    return text, all(r[3] for r in measured) and len(measured) == len(PAPER_REUSE)
+
+
+def reuse_rows(frame) -> list[tuple]:
+    """Fig. 5 reuse fractions: ``(threshold, paper text, kt text, within tolerance or None)``."""
+    labels = threshold_labels(frame, "fig5")
+    rows = []
+    for threshold, paper in PAPER_REUSE.items():
+        label = next((lab for t, lab in labels.items() if np.isclose(t, threshold)), None)
+        values = pd.Series(dtype=float)
+        if label is not None:
+            values = per_seed(frame, "fig5", label, "reuse_fraction")
+        if values.empty:
+            rows.append((threshold, f"{paper * 100:.2f} %", "missing", None))
+        else:
+            ok = abs(values.mean() - paper) <= REUSE_TOLERANCE
+            kt = _fmt_series(values, digits=2)
+            rows.append((threshold, f"{paper * 100:.2f} %", kt, bool(ok)))
+    return rows
+
+
+def _claim_best_threshold(frame):
+    _need(frame, "fig5")
+    best = {t: _best_threshold(frame, "fig5", t) for _, t in fraction_times(frame, "fig5")}
+    text = _each(best, lambda b: f"{b[0]:g} m ({b[2]:.3f})", prefix="at ")
+    return text, all(np.isclose(b[0], 0.005) for b in best.values())
+
+
+def _claim_early_benefit(frame):
+    _need(frame, "fig5")
+    times = dict(fraction_times(frame, "fig5"))
+    if 0.2 not in times or 1.0 not in times:
+        raise _Missing("fig5 lacks evaluations at 20 % or 100 % of the duration")
+    lifts = {}
+    for fraction in (0.2, 1.0):
+        threshold, label, _ = _best_threshold(frame, "fig5", times[fraction])
+        lifts[fraction] = (threshold, _paired(frame, "fig5", label, times[fraction]))
+    text = "; ".join(
+        f"{f:.0%} ({p.time:g} s, best {thr:g} m): {_fmt_paired(p)}" for f, (thr, p) in lifts.items()
+    )
+    return text, lifts[0.2][1].mean > lifts[1.0][1].mean
+
+
+def _claim_large_thresholds(frame):
+    _need(frame, "fig5")
+    labels = threshold_labels(frame, "fig5")
+    best = _need_label(labels, 0.005, "fig5")
+    large = {t: labels[t] for t in (0.02, 0.05) if t in labels}
+    if not large:
+        raise _Missing("fig5 has neither thr=0.02 nor thr=0.05")
+    finals = {t: _final(frame, "fig5", lab, reference=best) for t, lab in large.items()}
+    text = _each(finals, lambda p: f"{_fmt_paired(p)} vs 0.005 m", prefix="thr=", unit="m")
+    return text, all(p.mean < 0 for p in finals.values())
+
+
+# (key, claim, what the paper says, function(frame) -> (measured text, ok))
+TWO_LINK_CLAIMS = (
+    ("a", "LPA boosts at once: lpa@T − scratch at T > 0 for every T",
+     "\"the learning progress is boosted instantly\" (Fig. 3b)", _claim_lpa_boost),
+    ("b", f"LPA transfer at 180 s lifts the rate at 180 s by ≥ {LIFT_TARGET}",
+     "not quantified (issue target)", _claim_lift_target),
+    ("c", "LPA at T ≥ 180 s: final rate no worse than scratch (mean ≥ −1 s.e.)",
+     "beneficial for final performance at 180 s and beyond", _claim_late_final),
+    ("d", "LPA at 60 and 120 s: final rate not better than scratch (mean ≤ +1 s.e.)",
+     "final benefit only from 180 s", _claim_early_final),
+    ("e", "PA's lift at T smaller than LPA's at each T",
+     "PA barely helps (Fig. 3a vs 3b)", _claim_pa_smaller_lift),
+    ("f", "PA final rate below scratch for every T",
+     "PA barely helps and then degrades the model", _claim_pa_degrades),
+    ("g", f"LPA transfer accuracy at 0.01 m, transfer at 180 s, ≥ {ACCURACY_AIM:.0%}",
+     "not reported for two-link (project aim)", _claim_two_link_accuracy),
+)
+
+THREE_LINK_CLAIMS = (
+    ("h", "instant boost at the transfer at 900 s", "\"an instant performance boost\" (Fig. 4b)",
+     _claim_fig4_boost),
+    ("i", "degradation: lpa@900 falls below scratch after the transfer and ends below it",
+     "degrades after about 1800 s (negative transfer)", _claim_fig4_degrades),
+    ("j", f"LPA transfer accuracy at 0.01 m about 92.75 % (± {ACCURACY_TOLERANCE * 100:g} points)",
+     "about 92.75 %", _claim_fig4_accuracy),
+    ("j'", f"LPA transfer accuracy at 0.01 m ≥ {ACCURACY_AIM:.0%}", "project aim",
+     _claim_fig4_accuracy_aim),
+)
+
+FIG5_CLAIMS = (
+    ("k", f"reuse fraction per threshold matches the paper (± {REUSE_TOLERANCE * 100:g} points)",
+     "32.1 / 82.6 / 92.75 / 98.25 / 99.79 %", _claim_reuse),
+    ("l", "0.005 m is the best threshold at every fraction of time",
+     "best at the threshold of 0.005 in all evaluations (Fig. 5b)", _claim_best_threshold),
+    ("m", "benefit largest early: lift (best threshold − scratch) at 20 % > at 100 %",
+     "benefit maximum in the early stages", _claim_early_benefit),
+    ("n", "0.02 and 0.05 m end below 0.005 m (paired final difference < 0)",
+     "asymptotic performance suffers from negative transfer", _claim_large_thresholds),
+)
+
+CLAIM_SECTIONS = (
+    ("Two-link (Fig. 3)", TWO_LINK_CLAIMS),
+    ("Three-link (Fig. 4)", THREE_LINK_CLAIMS),
+    ("Thresholds (Fig. 5)", FIG5_CLAIMS),
+)
+
+
+def check_claims(frame, claims) -> list[Claim]:
+    """Evaluate a claims table; absent data gives a ``not measured`` row, never an exception."""
+    checked = []
+    for key, claim, paper, function in claims:
+        try:
+            measured, ok = function(frame)
+            verdict = _verdict(bool(ok))
+        except _Missing as missing:
+            measured, verdict = f"missing: {missing}", MISSING
+        checked.append(Claim(key, claim, paper, measured, verdict))
+    return checked
+
+
+def all_claims(frame) -> list[Claim]:
+    """Every claim of every section, checked against prepared rows."""
+    frame, _ = prepare(frame)
+    return [c for _, claims in CLAIM_SECTIONS for c in check_claims(frame, claims)]
+
+
+# --------------------------------------------------------------------------- negative transfer
+
+
+def negative_transfer_rows(frame, experiment="negative_transfer") -> list[list[str]]:
+    """One row per label: lift at the transfer, rates at 1800/3000/5000 s, reuse, criteria."""
+    table = conditions(frame, experiment)
+    oracle_lift = _try(lambda: _lift(frame, experiment, ORACLE))
+    rows = []
+    for label in table.index:
+        lift = None if label == REFERENCE else _try(lambda: _lift(frame, experiment, label))
+        rates = []
+        for t in NEGATIVE_TRANSFER_TIMES:
+            found = rate_at(frame, experiment, label, t)
+            rates.append("—" if found is None else _fmt_stat(*found[:2]))
+        reuse = per_seed(frame, experiment, label, "reuse_fraction")
+        row = [label, int(table.at[label, "seeds"]),
+               "—" if lift is None else f"{_fmt_paired(lift)} at {lift.time:g} s",
+               *rates, "—" if reuse.empty else _fmt_series(reuse)]
+        is_variant = label not in (REFERENCE, "lpa@900") and "thr=" not in label
+        row += _criteria(frame, experiment, label, lift, oracle_lift) if is_variant else ["—"] * 4
+        rows.append(row)
+    return rows
+
+
+def _try(function):
+    try:
+        return function()
+    except _Missing:
+        return None
+
+
+def _criteria(frame, experiment, label, lift, oracle_lift) -> list[str]:
+    """The three negative-transfer criteria, each ``pass``/``fail``/``n/a``, then all three."""
+    if lift is None or oracle_lift is None:
+        keeps = "n/a (no oracle)" if oracle_lift is None else "n/a"
+    else:
+        share = lift.mean / oracle_lift.mean if oracle_lift.mean > 0 else math.nan
+        keeps = f"{'pass' if lift.mean >= KEEP_ORACLE_LIFT * oracle_lift.mean else 'fail'}"
+        keeps += f" ({share:.0%})" if not math.isnan(share) else " (oracle lift ≤ 0)"
+    dips = []
+    if lift is not None:
+        curve = paired_curve(frame, experiment, label)
+        dips = list(curve.loc[curve["time"] >= lift.time - _TOL, "mean"])
+    never = "n/a"
+    if dips:
+        never = f"{'pass' if min(dips) >= -MAX_DIP else 'fail'} (worst {min(dips):+.3f})"
+    final = _try(lambda: _final(frame, experiment, label))
+    ends = "n/a"
+    if final is not None:
+        ends = f"{'pass' if final.mean >= -final.se_or_zero else 'fail'} ({final.mean:+.3f})"
+    verdicts = [keeps, never, ends]
+    overall = "pass" if all(v.startswith("pass") for v in verdicts) else (
+        "n/a" if any(v.startswith("n/a") for v in verdicts) else "fail")
+    return verdicts + [overall]
+
+
+# --------------------------------------------------------------------------- report sections
+
+
+def _table_times(frame, experiment, robot) -> list[float]:
+    """Evaluation times for the report's per-experiment table, final time excluded."""
+    times = _select(frame, experiment, robot)["time"].unique()
+    total = float(times.max())
+    step = TABLE_STEP.get(robot)
+    if step is None:
+        step = next((s for s in (60, 120, 300, 600, 1200, 3000, 6000) if total / s <= 10), total)
+    chosen = []
+    for target in np.arange(step, total, step):
+        t = time_at_or_before(times, target)
+        if t is not None and t not in chosen and not np.isclose(t, total):
+            chosen.append(t)
+    return chosen
+
+
+def experiment_table(frame, experiment, robot) -> str:
+    """Markdown table: per label, reaching rate (mean ± s.d.) over time, final, accuracy, reuse."""
+    frame = _select(frame, experiment, robot)  # filter once; the loops below stay cheap
+    table = conditions(frame, experiment, robot)
+    times = _table_times(frame, experiment, robot)
+    total = duration(frame, experiment, robot)
+    extra = [c for c in ("transfer_accuracy", "reuse_fraction") if frame[c].notna().any()]
+    header = ["label", "seeds"] + [f"{t:g} s" for t in times] + [f"final ({total:g} s)"]
+    header += [c.replace("_", " ") for c in extra]
+    rows = []
+    for label in table.index:
+        row = [label, int(table.at[label, "seeds"])]
+        for t in times + [total]:
+            found = rate_at(frame, experiment, label, t, robot)
+            row.append("—" if found is None else _fmt_stat(*found[:2]))
+        for column in extra:
+            values = per_seed(frame, experiment, label, column, robot)
+            row.append("—" if values.empty else _fmt_series(values).rsplit(" (n=", 1)[0])
+        rows.append(row)
+    return _md_table(header, rows)
+
+
+def _header(frame, skipped, notes) -> list[str]:
+    files = frame["source_file"].nunique()
+    lines = ["# kt results report", "",
+             "Makondo & Rosman 2019, *Towards improving incremental learning of manipulator "
+             "kinematics with inter-robot knowledge transfer*: reproduction by `kt`.", "",
+             f"Read {files} results file(s) with {len(frame)} evaluation rows"
+             + (f"; skipped {len(skipped)} unusable file(s):" if skipped else "."), ""]
+    lines += [f"- {message}" for message in skipped]
+    if skipped:
+        lines.append("")
+    lines += ["## Seeds per condition", ""]
+    counts = seed_counts(frame).set_index(["experiment", "robot", "label"])
+    rows = []
+    for experiment, robot in experiments(frame):
+        for label in conditions(frame, experiment, robot).index:
+            found = counts.loc[(experiment, robot, label)]
+            rows.append([experiment, robot, label, int(found["seeds"]), f"{found['last_time']:g}"])
+    lines += [_md_table(["experiment", "robot", "label", "seeds", "last evaluation (s)"], rows), ""]
+    bullets = [f"- partial sweep: {experiment} / {label} has {n} seed(s), fewer than the {most} "
+               "of the most-seeded condition" for experiment, label, n, most in under_seeded(frame)]
+    bullets += [f"- missing: {experiment} / {label} (a condition of the paper preset)"
+                for experiment, label in missing_labels(frame)]
+    bullets += [f"- note: {note}" for note in notes]
+    lines += bullets + ([""] if bullets else [])
+    lines += ["Conventions: curves and table entries are mean ± s.d. (ddof=1) over seeds; "
+              "differences to scratch are paired by seed, mean ± standard error; \"at t\" is the "
+              "latest evaluation at or before t; a transfer's lift is measured at the first "
+              "evaluation at or after the transfer (which sees the model after it).", ""]
+    return lines
+
+
+def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
+    """The whole markdown report for the rows of every results file read.
+
+    ``skipped``: messages naming unusable files; ``figures``: figure file names to list.
+    """
+    frame, notes = prepare(frame)
+    lines = _header(frame, list(skipped), notes)
+    lines += ["## Results per experiment", ""]
+    for experiment, robot in experiments(frame):
+        lines += [f"### {experiment} ({robot})", "", "Reaching rate within 0.01 m, "
+                  "mean ± s.d. over seeds; transfer accuracy and reuse fraction per run.", "",
+                  experiment_table(frame, experiment, robot), ""]
+    lines += ["## Claims check", ""]
+    for title, claims in CLAIM_SECTIONS:
+        checked = check_claims(frame, claims)
+        lines += [f"### {title}", "",
+                  _md_table(["", "claim", "paper says", "kt measured", "verdict"],
+                            [[c.key, c.claim, c.paper, c.measured, f"**{c.verdict}**"]
+                             for c in checked]), ""]
+        if title.startswith("Thresholds"):
+            lines += ["Reuse fraction (share of source data kept) per threshold:", "",
+                      _reuse_table(frame), ""]
+    lines += _negative_transfer_section(frame)
+    if figures:
+        lines += ["## Figures", ""] + [f"- `figures/{name}`" for name in figures] + [""]
+    return "\n".join(lines)
+
+
+def _reuse_table(frame) -> str:
+    within = f"within {REUSE_TOLERANCE * 100:g} points"
+    header = ["threshold (m)", "paper", "kt (mean ± s.d.)", within]
+    rows = [[f"{threshold:g}", paper, kt, "—" if ok is None else ("yes" if ok else "no")]
+            for threshold, paper, kt, ok in reuse_rows(frame)]
+    return _md_table(header, rows)
+
+
+def _negative_transfer_section(frame) -> list[str]:
+    lines = ["### Negative transfer: remedies against the ground-truth oracle", ""]
+    if not (frame["experiment"] == "negative_transfer").any():
+        return lines + [f"{MISSING}: no negative_transfer results.", ""]
+    header = ["label", "seeds", "lift at transfer (paired)"]
+    header += [f"rate at {t:g} s" for t in NEGATIVE_TRANSFER_TIMES]
+    header += ["reuse fraction", f"keeps ≥ {KEEP_ORACLE_LIFT:.0%} of oracle lift",
+               f"never > {MAX_DIP} below scratch", "ends ≥ scratch (−1 s.e.)", "all three"]
+    return lines + [
+        f"Oracle: `{ORACLE}` (the paper's ground-truth filter). Criteria apply to every label "
+        "that is not `scratch`, `lpa@900` or a `thr=` oracle.", "",
+        _md_table(header, negative_transfer_rows(frame)), ""]

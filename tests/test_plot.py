@@ -1,0 +1,293 @@
+"""kt-plot and the report on synthetic results with planted numbers (no experiment is run)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import stat
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from kt import plot, report
+from kt.results import COLUMNS, load_all, write_results
+
+SEEDS = range(10)
+TWO_LINK_TIMES = [float(t) for t in range(0, 1000, 60)] + [1000.0]
+
+
+def scratch_rate(t, seed):
+    """A rising curve with a seed offset, identical in every condition before the transfer."""
+    return 0.05 + 0.4 * t / 1000.0 + 0.01 * (seed - 4.5)
+
+
+def rows_for(experiment, label, seed, rate, *, robot="two_link", transfer="none", transfer_at=None,
+             threshold=None, accuracy=None, reuse=None, times=TWO_LINK_TIMES):
+    rows = []
+    for t in times:
+        after = transfer_at is not None and t >= transfer_at
+        rows.append(dict(
+            label=label, robot=robot, transfer=transfer, transfer_at=transfer_at,
+            threshold=threshold, seed=seed, time=t, reaching_rate=rate(t, seed),
+            mean_error=0.02, n_own=int(t), n_transferred=500 if after else 0,
+            transfer_accuracy=accuracy if after else None, reuse_fraction=reuse if after else None,
+            experiment=experiment))
+    return rows
+
+
+def transfer_rate(at, lift_at, lift_final, spread=0.0):
+    """scratch before ``at``; from ``at`` scratch plus a lift going linearly from ``lift_at`` (at
+    the transfer) to ``lift_final`` (at 1000 s), plus ``spread * (seed - 4.5)``."""
+    def rate(t, seed):
+        if t < at:
+            return scratch_rate(t, seed)
+        lift = lift_at + (lift_final - lift_at) * (t - at) / (1000.0 - at)
+        return scratch_rate(t, seed) + lift + spread * (seed - 4.5)
+    return rate
+
+
+def write_condition(root, experiment, label, rate, seeds=SEEDS, split_seeds=False, **kwargs):
+    """One results file for all seeds of a condition (fast), or one per seed as kt-run writes."""
+    folder = root / experiment / label.replace(" ", "_")
+    if split_seeds:
+        for seed in seeds:
+            write_results(folder / f"seed{seed}", rows_for(experiment, label, seed, rate, **kwargs))
+    else:
+        rows = [row for seed in seeds for row in rows_for(experiment, label, seed, rate, **kwargs)]
+        write_results(folder, rows, config_hash="test")
+
+
+def write_fig3(root, lpa_lift_180=0.2, lpa_final_180=0.2, seeds_180=SEEDS):
+    """fig3a and fig3b with planted lifts; lpa@180's lift at 180 s is ``lpa_lift_180`` exactly
+    on average (per-seed spread 0.01)."""
+    for experiment in ("fig3a", "fig3b"):
+        write_condition(root, experiment, "scratch", scratch_rate)
+    for at in (60.0, 120.0, 180.0, 240.0):
+        write_condition(root, "fig3a", f"pa@{at:g}", transfer_rate(at, 0.05, -0.05),
+                        transfer="pa", transfer_at=at, accuracy=0.5, reuse=1.0)
+        lift, final = (0.2, 0.2 if at > 180 else -0.02)
+        if at == 180:
+            lift, final = lpa_lift_180, lpa_final_180
+        write_condition(root, "fig3b", f"lpa@{at:g}", transfer_rate(at, lift, final, spread=0.01),
+                        transfer="lpa", transfer_at=at, accuracy=0.97, reuse=1.0,
+                        seeds=seeds_180 if at == 180 else SEEDS)
+
+
+def claims(frame):
+    return {c.key: c for c in report.all_claims(frame)}
+
+
+@pytest.fixture(scope="module")
+def fig3_runs(tmp_path_factory):
+    """Paper-like fig3a/fig3b: every LPA transfer lifts by 0.2; late ones keep it, early ones end
+    0.02 below scratch; PA lifts by 0.05 and ends 0.05 below scratch."""
+    root = tmp_path_factory.mktemp("fig3")
+    write_fig3(root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def plotted(tmp_path_factory):
+    """One kt-plot run over fig3 data with an under-seeded lpa@180 and three corrupt files."""
+    runs = tmp_path_factory.mktemp("plotted") / "runs"
+    write_fig3(runs, seeds_180=range(7))
+    good = (runs / "fig3b" / "scratch" / "results.csv").read_text().splitlines()
+    bad = {name: runs / f"bad_{name}" / "results.csv" for name in ("bytes", "column", "truncated")}
+    for path in bad.values():
+        path.parent.mkdir(parents=True)
+    bad["bytes"].write_bytes(bytes(range(256)) * 4)
+    bad["column"].write_text("\n".join(",".join(line.split(",")[:-1]) for line in good) + "\n")
+    bad["truncated"].write_text("\n".join(good[:5]) + "\n" + good[5][:12] + "\n")
+    out = runs.parent / "out"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = plot.main([str(runs), "--out", str(out)])
+    return dict(runs=runs, out=out, code=code, err=err.getvalue(), bad=bad)
+
+
+def test_paired_difference_recovers_the_planted_lift(fig3_runs):
+    frame, _ = report.prepare(load_all([fig3_runs]))
+    lift = report.paired_difference(frame, "fig3b", "lpa@180", 180.0)
+    spread = 0.01 * np.arange(10) - 0.045
+    assert lift.n == 10 and lift.time == 180.0
+    assert lift.mean == pytest.approx(0.2)
+    assert lift.se == pytest.approx(np.std(spread, ddof=1) / math.sqrt(10))
+    # the latest evaluation at or before 200 s is 180 s
+    assert report.paired_difference(frame, "fig3b", "lpa@180", 200.0).time == 180.0
+    assert report.paired_difference(frame, "fig3b", "lpa@999", 180.0) is None
+    stats = report.curve_stats(frame, "fig3b")
+    row = stats[(stats["label"] == "scratch") & (stats["time"] == 600.0)].iloc[0]
+    assert row["mean"] == pytest.approx(0.05 + 0.24) and row["n"] == 10
+    assert row["std"] == pytest.approx(np.std(0.01 * np.arange(10), ddof=1))
+
+
+def test_claims_reproduced_on_paper_like_data(fig3_runs):
+    checked = claims(load_all([fig3_runs]))
+    for key in "abcdefg":
+        assert checked[key].verdict == report.REPRODUCED, (key, checked[key])
+    assert "+0.200 ± 0.010 s.e. (n=10)" in checked["b"].measured
+    assert "T=60 s: -0.020 ± 0.010 s.e. (n=10)" in checked["d"].measured
+    assert "97.0 ± 0.0 % (n=10)" in checked["g"].measured
+    # the three-link and Fig. 5 claims have no data: not measured, never an exception
+    for key in ("h", "i", "j", "j'", "k", "l", "m", "n"):
+        assert checked[key].verdict == report.MISSING
+
+
+def test_the_same_run_found_twice_counts_once(fig3_runs):
+    frame = load_all([fig3_runs])
+    copy = frame.assign(source_file=frame["source_file"] + ".copy")
+    prepared, notes = report.prepare(pd.concat([frame, copy], ignore_index=True))
+    assert len(prepared) == len(frame) and len(notes) == 1 and "more than one" in notes[0]
+    assert report.paired_difference(prepared, "fig3b", "lpa@180", 180.0).n == 10
+
+
+def test_claims_not_reproduced_when_the_lift_is_too_small(tmp_path):
+    write_fig3(tmp_path, lpa_lift_180=0.1, lpa_final_180=-0.1)
+    checked = claims(load_all([tmp_path]))
+    assert checked["b"].verdict == report.NOT_REPRODUCED
+    assert "+0.100 ±" in checked["b"].measured
+    assert checked["c"].verdict == report.NOT_REPRODUCED  # lpa@180 ends 0.1 below scratch
+    assert "T=180 s: -0.100" in checked["c"].measured
+    assert checked["a"].verdict == report.REPRODUCED  # still a positive lift everywhere
+
+
+def test_fig4_and_fig5_claims(tmp_path):
+    times = [float(t) for t in range(0, 5000, 60)] + [5000.0]
+
+    def three(rate):
+        return lambda t, seed: rate(t, seed)
+
+    def scratch3(t, seed):
+        return 0.1 + 0.5 * t / 5000.0 + 0.005 * seed
+
+    def lpa3(lift_at, lift_final):
+        return lambda t, seed: scratch3(t, seed) + (
+            0.0 if t < 900 else lift_at + (lift_final - lift_at) * (t - 900) / 4100.0)
+
+    common = dict(robot="three_link", times=times, seeds=range(4))
+    write_condition(tmp_path, "fig4", "scratch", three(scratch3), **common)
+    write_condition(tmp_path, "fig4", "lpa@900", lpa3(0.2, -0.05), transfer="lpa",
+                    transfer_at=900.0, accuracy=0.93, reuse=1.0, **common)
+    write_condition(tmp_path, "fig5", "scratch", scratch3, **common)
+    write_condition(tmp_path, "fig5", "lpa@900", lpa3(0.2, -0.05), transfer="lpa",
+                    transfer_at=900.0, accuracy=0.93, reuse=1.0, **common)
+    lifts = {0.001: (0.05, 0.01), 0.005: (0.3, 0.02), 0.01: (0.25, 0.01), 0.02: (0.2, -0.01),
+             0.05: (0.2, -0.03)}
+    for threshold, (lift_at, lift_final) in lifts.items():
+        write_condition(tmp_path, "fig5", f"lpa@900 thr={threshold:g}", lpa3(lift_at, lift_final),
+                        transfer="lpa", transfer_at=900.0, threshold=threshold, accuracy=1.0,
+                        reuse=report.PAPER_REUSE[threshold], **common)
+    checked = claims(load_all([tmp_path]))
+    for key in ("h", "i", "j", "k", "l", "m", "n"):
+        assert checked[key].verdict == report.REPRODUCED, (key, checked[key])
+    assert checked["j'"].verdict == report.NOT_REPRODUCED  # 93 % is below the 95 % aim
+    crossing = 900 + 0.2 / 0.25 * 4100  # lift 0.2 -> -0.05 crosses zero here
+    first_below = min(t for t in times if t > crossing)
+    assert f"first below scratch: {first_below:g} s" in checked["i"].measured
+    assert checked["a"].verdict == report.MISSING
+    text = report.build_report(load_all([tmp_path]))
+    assert "| 0.005 | 82.60 % | 82.60 ± 0.00 % (n=4) | yes |" in text
+
+
+def test_negative_transfer_criteria(tmp_path):
+    times = [0.0, 600.0, 900.0, 1800.0, 3000.0, 5000.0]
+    base = dict(robot="three_link", times=times, transfer="lpa", transfer_at=900.0, reuse=0.8,
+                seeds=range(4), split_seeds=True)
+
+    def curve(lift_at, lift_final):
+        return lambda t, seed: 0.1 + t / 10000.0 + (
+            0.0 if t < 900 else lift_at + (lift_final - lift_at) * (t - 900) / 4100.0)
+
+    write_condition(tmp_path, "negative_transfer", "scratch", curve(0, 0), robot="three_link",
+                    times=times, seeds=range(4), split_seeds=True)
+    write_condition(tmp_path, "negative_transfer", "lpa@900", curve(0.2, -0.05), **base)
+    write_condition(tmp_path, "negative_transfer", report.ORACLE, curve(0.2, 0.05),
+                    threshold=0.005, **base)
+    write_condition(tmp_path, "negative_transfer", "lpa@900 w=0.3", curve(0.18, 0.0), **base)
+    write_condition(tmp_path, "negative_transfer", "lpa@900 forget", curve(0.1, 0.02), **base)
+    rows = {r[0]: r for r in report.negative_transfer_rows(report.prepare(load_all([tmp_path]))[0])}
+    assert rows["lpa@900 w=0.3"][-4:] == [
+        "pass (90%)", "pass (worst +0.000)", "pass (+0.000)", "pass"]
+    assert rows["lpa@900 forget"][-4].startswith("fail (50%)")
+    assert rows["lpa@900 forget"][-1] == "fail"
+    assert rows["lpa@900"][-1] == "—" and rows[report.ORACLE][-1] == "—"
+
+
+def test_main_writes_figures_and_report(plotted):
+    assert plotted["code"] == 0
+    figures = plotted["out"] / "figures"
+    names = {p.name for p in figures.iterdir()}
+    for stem in ("fig2_task_spaces", "fig3a", "fig3b"):
+        assert {f"{stem}.png", f"{stem}.pdf"} <= names
+        assert (figures / f"{stem}.png").read_bytes()[:4] == b"\x89PNG"
+        assert (figures / f"{stem}.pdf").read_bytes()[:4] == b"%PDF"
+    assert "fig4a_task_spaces.png" not in names  # no three-link data
+    assert not any(name.endswith(".tmp") for name in names)
+    for path in (figures / "fig3b.png", plotted["out"] / "report.md"):  # not mkstemp's 0600
+        assert stat.S_IMODE(path.stat().st_mode) == plot._file_mode()
+    text = (plotted["out"] / "report.md").read_text()
+    assert "Read 10 results file(s)" in text  # one per condition, 3 corrupt ones skipped
+    assert "| b | LPA transfer at 180 s lifts" in text and "**reproduced**" in text
+    assert "### fig3b (two_link)" in text and "| 120 s |" in text and "final (1000 s)" in text
+    assert "- `figures/fig3b.png`" in text
+
+
+def test_corrupt_files_are_named_and_the_rest_still_plots(plotted):
+    for path in plotted["bad"].values():
+        assert f"warning: skipping {path}" in plotted["err"]
+    assert "Traceback" not in plotted["err"]
+    assert (plotted["out"] / "figures" / "fig3b.png").is_file()
+    text = (plotted["out"] / "report.md").read_text()
+    assert "skipped 3 unusable file(s)" in text and str(plotted["bad"]["truncated"]) in text
+
+
+def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
+    warned = [line for line in plotted["err"].splitlines() if "partial sweep" in line]
+    assert len(warned) == 1, warned
+    assert "fig3b / lpa@180 has 7 seed(s), fewer than the 10" in warned[0]
+    text = (plotted["out"] / "report.md").read_text()
+    assert "fig3b / lpa@180 has 7 seed(s)" in text
+    with pytest.warns(UserWarning, match="skipping"):
+        frame = load_all([plotted["runs"]])
+    assert "(n=7)" in claims(frame)["b"].measured
+
+
+def test_no_usable_file_exits_2(tmp_path, capsys):
+    bad = tmp_path / "runs" / "results.csv"
+    bad.parent.mkdir()
+    bad.write_text("not,a,results,file\n1,2,3,4\n")
+    assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "error:" in err and "Traceback" not in err
+    assert plot.main([str(tmp_path / "empty"), "--out", str(tmp_path / "out")]) == 2
+    assert "error:" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_pointing_at_an_input_is_refused(fig3_runs, capsys):
+    target = fig3_runs / "fig3b" / "scratch" / "results.csv"
+    before = target.read_bytes()
+    assert plot.main([str(fig3_runs), "--out", str(target)]) == 2
+    assert "refusing" in capsys.readouterr().err
+    assert target.read_bytes() == before
+    assert plot.main([str(fig3_runs), "--out", str(target.with_name("results.json"))]) == 2
+    assert "refusing" in capsys.readouterr().err
+    assert not list(fig3_runs.rglob("report.md"))
+
+
+def test_report_without_any_known_experiment(tmp_path):
+    write_condition(tmp_path, "custom", "scratch", scratch_rate)
+    text = report.build_report(load_all([tmp_path]))
+    assert "### custom (two_link)" in text
+    assert text.count(report.MISSING) >= 15
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        jobs = dict(plot.figure_jobs(report.prepare(load_all([tmp_path]))[0]))
+    assert "custom_two_link" in jobs and "fig2_task_spaces" in jobs
+
+
+def test_every_column_is_written():
+    assert set(rows_for("custom", "scratch", 0, scratch_rate)[0]) == set(COLUMNS)
