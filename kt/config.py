@@ -20,6 +20,7 @@ TRANSFER_METHODS = ("none", "pa", "lpa")
 SOURCE_DATA = ("uniform", "babbling", "correspondence")
 WEIGHTS = ("distance", "uniform")
 GOAL_REGIONS = ("box", "workspace")
+FILTERS = ("none", "density")
 
 
 class ConfigError(ValueError):
@@ -109,6 +110,12 @@ class TransferConfig:
     max_components: int = 50
     n_restarts: int = 3
     reg_covar: float = 1e-6
+    # Beyond the paper (issue 7): ways to live with inaccurate transferred data.
+    weight: float = 1.0
+    weight_decay: Optional[float] = None
+    forget_radius: Optional[float] = None
+    filter: str = "none"
+    filter_quantile: float = 0.05
 
     def validate(self) -> None:
         _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
@@ -127,6 +134,16 @@ class TransferConfig:
         _check(self.max_components >= 1, "transfer.max_components", self.max_components, "it must be >= 1")
         _check(self.n_restarts >= 1, "transfer.n_restarts", self.n_restarts, "it must be >= 1")
         _positive("transfer.reg_covar", self.reg_covar)
+        _positive("transfer.weight", self.weight)
+        if self.weight_decay is not None:
+            _positive("transfer.weight_decay", self.weight_decay)
+        if self.forget_radius is not None:
+            _positive("transfer.forget_radius", self.forget_radius)
+        _check(self.filter in FILTERS, "transfer.filter", self.filter, f"valid: {', '.join(FILTERS)}")
+        _check(self.filter == "none" or self.method == "lpa", "transfer.filter", self.filter,
+               "the density filter needs transfer=lpa (it uses LPA's mixture model)")
+        _check(0 <= self.filter_quantile < 1, "transfer.filter_quantile", self.filter_quantile,
+               "it must be a fraction in [0, 1)")
 
 
 @dataclass
@@ -200,8 +217,17 @@ class Settings:
         if self.transfer.method == "none":
             return "scratch"
         label = f"{self.transfer.method}@{self.schedule.transfer_at:g}"
-        if self.transfer.threshold is not None:
-            label += f" thr={self.transfer.threshold:g}"
+        t = self.transfer
+        if t.threshold is not None:
+            label += f" thr={t.threshold:g}"
+        if t.filter == "density":
+            label += f" density={t.filter_quantile:g}"
+        if t.weight != 1.0:
+            label += f" w={t.weight:g}"
+        if t.weight_decay is not None:
+            label += f" tau={t.weight_decay:g}"
+        if t.forget_radius is not None:
+            label += f" forget={t.forget_radius:g}"
         return label
 
     def config_hash(self) -> str:

@@ -6,7 +6,7 @@ cell's centre). They depend on the robot only, never on the run's seed, and expl
 them.
 
 A test point is reached when the model's command, executed without noise, lands within
-``tolerance`` metres (0.01 m in the paper).
+``tolerance`` metres (error <= tolerance) (0.01 m in the paper).
 """
 
 from __future__ import annotations
@@ -14,9 +14,11 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
+from kt import kdtree
 from kt.models import NearestNeighbourInverse
-from kt.robots import PlanarArm
+from kt.robots import PlanarArm, planar_forward_one
 
 
 @lru_cache(maxsize=16)
@@ -43,16 +45,117 @@ def evaluation_points(arm: PlanarArm, spacing: float = 0.02, per_joint: int | No
 def reaching_errors(arm: PlanarArm, model: NearestNeighbourInverse, points: np.ndarray) -> np.ndarray:
     """Distance (n,) between each test point and where the model's command puts the hand.
 
-    An empty model holds the home posture (the centre of every joint range).
+    The command is clipped to the joint limits and executed without noise. An empty model holds
+    the home posture (the centre of every joint range).
     """
-    if model.n_active == 0:
-        home = arm.limits_array.mean(axis=1)
-        q = np.broadcast_to(home, (points.shape[0], arm.n_joints))
-    else:
-        q = arm.clip(model.predict(points))
-    return np.linalg.norm(arm.forward(q) - points, axis=1)
+    return Evaluator(arm, model, points).errors()
 
 
 def reaching_rate(errors: np.ndarray, tolerance: float = 0.01) -> float:
     """Fraction of test points reached within ``tolerance`` metres."""
-    return float(np.mean(errors < tolerance))
+    return float(np.mean(errors <= tolerance))
+
+
+@njit(cache=True)
+def _merge_new(coords, active, start, end, points, best_d2, best_i, found):
+    """Fold samples ``start..end-1`` into every test point's cached k nearest (same tie rule)."""
+    k = best_d2.shape[1]
+    dim = coords.shape[1]
+    for r in range(points.shape[0]):
+        for p in range(start, end):
+            if not active[p]:
+                continue
+            d2 = 0.0
+            for c in range(dim):
+                delta = coords[p, c] - points[r, c]
+                d2 += delta * delta
+            n = found[r]
+            if n < k or d2 < best_d2[r, k - 1]:  # p is newer, so it loses every tie
+                j = n if n < k else k - 1
+                while j > 0 and best_d2[r, j - 1] > d2:
+                    best_d2[r, j] = best_d2[r, j - 1]
+                    best_i[r, j] = best_i[r, j - 1]
+                    j -= 1
+                best_d2[r, j] = d2
+                best_i[r, j] = p
+                if n < k:
+                    found[r] = n + 1
+
+
+@njit(cache=True)
+def _query_all(coords, active, nxt, nodes, split, points, best_d2, best_i, found):
+    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
+    stack_bound = np.empty(kdtree.STACK_SIZE)
+    for r in range(points.shape[0]):
+        found[r] = kdtree.knn(coords, active, nxt, nodes, split, points[r], best_d2.shape[1],
+                              stack_node, stack_bound, best_d2[r], best_i[r])
+
+
+@njit(cache=True)
+def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, points,
+            lower, upper, lengths, out):
+    """Weighted mean command of each cached neighbourhood, executed: distance to the test point."""
+    d = q_store.shape[1]
+    q = np.empty(d)
+    x = np.empty(2)
+    for r in range(points.shape[0]):
+        for c in range(d):
+            q[c] = 0.0
+        exact = distance_weighted and best_d2[r, 0] == 0.0
+        total = 0.0
+        for j in range(found[r]):
+            if exact and best_d2[r, j] != 0.0:
+                break
+            p = best_i[r, j]
+            w = group_weights[group[p]]
+            if distance_weighted and not exact:
+                w = w / np.sqrt(best_d2[r, j])
+            total += w
+            for c in range(d):
+                q[c] += w * q_store[p, c]
+        for c in range(d):
+            q[c] = min(max(q[c] / total, lower[c]), upper[c])
+        planar_forward_one(q, lengths, x)
+        out[r] = np.sqrt((x[0] - points[r, 0]) ** 2 + (x[1] - points[r, 1]) ** 2)
+
+
+class Evaluator:
+    """Reaching errors of a growing model on fixed test points, updated incrementally.
+
+    Between two evaluations a run adds a few samples; each test point's k nearest neighbours are
+    kept and only the new samples are folded in (a fresh search when many arrived or a sample was
+    retired). The answer is exactly that of ``reaching_errors``: same neighbours, same tie rule.
+    """
+
+    FRESH_SEARCH = 256  # new samples beyond which a tree search per test point is cheaper
+
+    def __init__(self, arm: PlanarArm, model: NearestNeighbourInverse, points: np.ndarray):
+        self.arm, self.model, self.points = arm, model, np.ascontiguousarray(points)
+        n = points.shape[0]
+        self.best_d2 = np.empty((n, model.k))
+        self.best_i = np.full((n, model.k), -1, dtype=np.int64)
+        self.found = np.zeros(n, dtype=np.int64)
+        self.seen = 0
+        limits = arm.limits_array
+        self.lower, self.upper = limits[:, 0].copy(), limits[:, 1].copy()
+
+    def errors(self) -> np.ndarray:
+        model = self.model
+        if model.n_active == 0:
+            home = self.arm.limits_array.mean(axis=1, keepdims=True).T
+            return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)
+        n = model.n_stored
+        cached = self.best_i[self.found > 0]
+        retired = cached.size and not np.all(model.active_[cached[cached >= 0]])
+        if retired or n - self.seen > self.FRESH_SEARCH or self.seen == 0:
+            _query_all(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
+                       self.points, self.best_d2, self.best_i, self.found)
+        else:
+            _merge_new(model.coords_, model.active_, self.seen, n, self.points, self.best_d2,
+                       self.best_i, self.found)
+        self.seen = n
+        out = np.empty(self.points.shape[0])
+        _errors(model.q_, model.group_, model.group_weights_, self.best_d2, self.best_i,
+                self.found, model.weights == "distance", self.points, self.lower, self.upper,
+                self.arm.lengths_array, out)
+        return out

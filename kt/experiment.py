@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from kt.config import Settings
-from kt.evaluate import evaluation_points, reaching_errors, reaching_rate
-from kt.explore import GoalBabbling
+from kt.evaluate import Evaluator, evaluation_points, reaching_rate
+from kt.explore import Forgetting, GoalBabbling
 from kt.models import TRANSFERRED, NearestNeighbourInverse
 from kt.robots import RobotPair
 from kt.transfer import make_map, transfer_accuracy
@@ -66,7 +66,7 @@ def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarr
 
 
 def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
-             rng: np.random.Generator) -> TransferOutcome:
+             rng: np.random.Generator, explorer: GoalBabbling | None = None) -> TransferOutcome:
     """Algorithm 1 and Section IV-B: learn f from correspondences, insert mapped source data."""
     target, source = pair.target, pair.source
     d = target.n_joints
@@ -88,7 +88,21 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
     keep = np.isfinite(errors)
     if cfg.threshold is not None:
         keep &= errors < cfg.threshold  # the paper's ground-truth filter (Fig. 5)
+    if cfg.filter == "density":
+        # No ground truth: keep source points as typical, under the correspondences' own mixture
+        # model, as all but the filter_quantile least typical correspondences.
+        floor = np.quantile(domain_map.log_density(z_source), cfg.filter_quantile)
+        keep &= domain_map.log_density(np.hstack([q_s, source.forward(q_s)])) >= floor
+    first = model.n_stored
     model.partial_fit(q_hat[keep], x_hat[keep], group=TRANSFERRED)
+    if explorer is not None:
+        forgetting = None
+        if cfg.forget_radius is not None:
+            limits = target.limits_array
+            forgetting = Forgetting(q_hat[keep], np.arange(first, model.n_stored), limits[:, 0],
+                                    limits[:, 1], cfg.forget_radius)
+        decay = cfg.weight_decay * settings.explorer.rate if cfg.weight_decay is not None else 0.0
+        explorer.after_transfer(decay, forgetting)
     return TransferOutcome(
         n_source=len(q_s), n_kept=int(keep.sum()),
         accuracy=transfer_accuracy(target.forward(q_hat), x_hat, settings.evaluation.tolerance),
@@ -122,11 +136,12 @@ def run(settings: Settings, progress=None) -> list[dict]:
     target = pair.target
     explorer_rng, transfer_rng = np.random.default_rng(np.random.SeedSequence(settings.seed)).spawn(2)
     cfg = settings.explorer
-    model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights)
+    model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights,
+                                    transfer_weight=settings.transfer.weight)
     explorer = GoalBabbling.create(target, model, explorer_rng, noise=cfg.noise,
                                    goal_region=cfg.goal_region, goal_cell=cfg.goal_cell,
                                    motor_babbling=cfg.motor_babbling)
-    points = evaluation_points(target, settings.evaluation.spacing)
+    evaluator = Evaluator(target, model, evaluation_points(target, settings.evaluation.spacing))
     pending_transfer = settings.transfer.method != "none"
     outcome = None
     rows = []
@@ -138,10 +153,10 @@ def run(settings: Settings, progress=None) -> list[dict]:
     for when in settings.schedule.evaluation_times():
         if pending_transfer and settings.schedule.transfer_at <= when:
             explore_until(settings.schedule.transfer_at)
-            outcome = transfer(pair, model, settings, transfer_rng)
+            outcome = transfer(pair, model, settings, transfer_rng, explorer)
             pending_transfer = False
         explore_until(when)
-        rows.append(_row(settings, when, reaching_errors(target, model, points), model, outcome))
+        rows.append(_row(settings, when, evaluator.errors(), model, outcome))
         if progress is not None:
             progress(when, _time.perf_counter() - started)
     return rows

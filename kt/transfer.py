@@ -502,6 +502,15 @@ class LocalProcrustesAnalysis(BaseEstimator):
         """
         return self.responsibilities(z_new_source) @ self.cluster_rmse_
 
+    @_one_blas_thread
+    def log_density(self, z_new_source):
+        """log p(q_s) (k,) under the source GMM fitted on the correspondences' commands.
+
+        A confidence that needs no ground truth: low where the map would extrapolate.
+        """
+        z = _check_new(self, z_new_source)
+        return self.gmm_.score_samples(z[:, :self.motor_dims_])
+
 
 # ----------------------------------------------------------------------------- helpers
 def transfer_accuracy(x_true, x_hat, tolerance=0.01) -> float:
