@@ -13,7 +13,9 @@ transfer run and its scratch twin see the same exploration noise and goals.
 
 from __future__ import annotations
 
+import logging
 import time as _time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +26,8 @@ from kt.explore import Forgetting, GoalBabbling
 from kt.models import TRANSFERRED, NearestNeighbourInverse
 from kt.robots import RobotPair
 from kt.transfer import make_map, transfer_accuracy
+
+log = logging.getLogger("kt")
 
 
 @dataclass
@@ -79,7 +83,11 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
         params = dict(c_min=cfg.c_min, n_min=cfg.n_min, max_components=cfg.max_components,
                       n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
                       random_state=int(rng.integers(2**31 - 1)))
-    domain_map = make_map(cfg.method, **params).fit(z_source, z_target)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        domain_map = make_map(cfg.method, **params).fit(z_source, z_target)
+    for warning in caught:  # expected for small LPA clusters; kept in the job's log
+        log.debug("domain map fit: %s", warning.message)
     q_s = source_data(pair, settings, q_t, rng)
     z_hat = domain_map.transform(np.hstack([q_s, source.forward(q_s)]))
     q_hat = target.clip(z_hat[:, :d])

@@ -362,7 +362,7 @@ def _fit_cluster_maps(zs, zt, labels, n_clusters, eps):
     A cluster with fewer than 2 pairs cannot define a PA: it uses the global PA fitted on all
     pairs (and its RMSE), with a RuntimeWarning naming the clusters.
     """
-    maps, rmse, fallback = [], np.empty(n_clusters), []
+    maps, rmse, fallback, regularised = [], np.empty(n_clusters), [], []
     global_map = None
     for k in range(n_clusters):
         idx = np.flatnonzero(labels == k)
@@ -375,9 +375,17 @@ def _fit_cluster_maps(zs, zt, labels, n_clusters, eps):
             rmse[k] = global_map[2]
             continue
         M, b, degenerate = _affine_pa(zs[idx], zt[idx], eps)
-        _warn_degenerate(degenerate, idx.size, zs.shape[1], eps, f" of cluster {k}", 4)
+        if degenerate:
+            regularised.append(k)
         maps.append((M, b))
         rmse[k] = _rmse(zs[idx] @ M.T + b, zt[idx])
+    if regularised:
+        # One warning per fit: small clusters are expected to be rank deficient (z = [q; x]
+        # lies near a d-dimensional manifold, so a local cluster is nearly flat in x).
+        warnings.warn(f"{len(regularised)} of {n_clusters} clusters had degenerate covariances "
+                      f"(clusters {regularised}: too few or nearly flat points in {zs.shape[1]} "
+                      f"dimensions); eigenvalues below eps={eps:g} times the largest were floored "
+                      f"(regularised)", RuntimeWarning, stacklevel=4)
     if fallback:
         warnings.warn(f"clusters {fallback} hold fewer than 2 correspondences; they use the "
                       f"global PA map", RuntimeWarning, stacklevel=4)
