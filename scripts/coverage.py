@@ -1,0 +1,130 @@
+"""Why LPA's transfer accuracy depends on where the source data lies (issue 3's diagnosis).
+
+For each source-data choice, 10 seeds of guided exploration up to the transfer time, then the
+transfer as kt-run does it; prints (1) the accuracy at 1 mm ... 5 cm, the number of LPA clusters
+K, (2) the accuracy binned by the distance (in joint space, as a fraction of each joint's range)
+from a transferred command to the nearest correspondence, and writes a figure of the transfer
+error over the target's workspace.
+
+    python scripts/coverage.py [--robot three_link] [--seeds 10] [--out docs/figures]
+"""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from hydra import compose, initialize_config_module
+from scipy.spatial import cKDTree
+
+from kt.config import register_schemas, settings_from_config
+from kt.experiment import source_data
+from kt.explore import GoalBabbling
+from kt.models import NearestNeighbourInverse
+from kt.transfer import make_map
+
+TOLERANCES = (0.001, 0.005, 0.01, 0.02, 0.05)
+BINS = (0.0, 0.02, 0.05, 0.1, 0.2, 1.0)
+
+
+def _one(job):
+    robot, choice, seed = job
+    warnings.filterwarnings("ignore")
+    register_schemas()
+    schedule = "three_link" if robot == "three_link" else "two_link"
+    with initialize_config_module("kt.conf", version_base="1.3"):
+        cfg = compose("config", overrides=[f"robot={robot}", f"schedule={schedule}",
+                                           f"transfer.source_data={choice}", f"seed={seed}"])
+    settings = settings_from_config(cfg)
+    pair = settings.robot.pair()
+    explorer_rng, transfer_rng = np.random.default_rng(np.random.SeedSequence(seed)).spawn(2)
+    model = NearestNeighbourInverse(k=settings.explorer.k)
+    GoalBabbling.create(pair.target, model, explorer_rng, noise=settings.explorer.noise).explore(
+        round(settings.schedule.transfer_at * settings.explorer.rate))
+    q_t, x_t, _ = model.samples()
+    d = q_t.shape[1]
+    t = settings.transfer
+    lpa = make_map("lpa", c_min=t.c_min, n_min=t.n_min, max_components=t.max_components,
+                   n_restarts=t.n_restarts, reg_covar=t.reg_covar, motor_dims=d,
+                   random_state=int(transfer_rng.integers(2**31 - 1)))
+    lpa.fit(np.hstack([q_t, pair.source.forward(q_t)]), np.hstack([q_t, x_t]))
+    q_s = source_data(pair, settings, q_t, transfer_rng)
+    z_hat = lpa.transform(np.hstack([q_s, pair.source.forward(q_s)]))
+    q_hat = pair.target.clip(z_hat[:, :d])
+    errors = np.linalg.norm(pair.target.forward(q_hat) - z_hat[:, d:], axis=1)
+    limits = pair.target.limits_array
+    scale = limits[:, 1] - limits[:, 0]
+    distance = cKDTree(q_t / scale).query(q_s / scale)[0]
+    return errors, distance, z_hat[:, d:], x_t, lpa.n_components_
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="three_link")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--choices", nargs="+", default=["correspondence", "uniform", "babbling"])
+    parser.add_argument("--out", default="docs/figures")
+    args = parser.parse_args(argv)
+    jobs = [(args.robot, c, s) for c in args.choices for s in range(args.seeds)]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        results = dict(zip(jobs, pool.map(_one, jobs)))
+    print(f"## {args.robot}: transfer accuracy by source data ({args.seeds} seeds, mean ± s.d.)\n")
+    print("| source data | K | " + " | ".join(f"within {t * 1000:g} mm" for t in TOLERANCES) + " |")
+    print("|---|---|" + "---|" * len(TOLERANCES))
+    for choice in args.choices:
+        runs = [results[(args.robot, choice, s)] for s in range(args.seeds)]
+        ks = np.array([r[4] for r in runs])
+        cells = []
+        for tol in TOLERANCES:
+            acc = np.array([np.mean(r[0] <= tol) for r in runs]) * 100
+            cells.append(f"{acc.mean():.1f} ± {acc.std(ddof=1):.1f} %")
+        print(f"| {choice} | {ks.mean():.0f} | " + " | ".join(cells) + " |")
+    print("\n## accuracy within 1 cm by distance to the nearest correspondence "
+          "(joint space, fraction of each joint's range)\n")
+    print("| source data | " + " | ".join(f"[{a:g}, {b:g})" for a, b in zip(BINS, BINS[1:])) + " |")
+    print("|---|" + "---|" * (len(BINS) - 1))
+    for choice in args.choices:
+        errors = np.concatenate([results[(args.robot, choice, s)][0] for s in range(args.seeds)])
+        distance = np.concatenate([results[(args.robot, choice, s)][1] for s in range(args.seeds)])
+        cells = []
+        for a, b in zip(BINS, BINS[1:]):
+            inside = (distance >= a) & (distance < b)
+            share = inside.mean() * 100
+            acc = np.mean(errors[inside] <= 0.01) * 100 if inside.any() else float("nan")
+            cells.append(f"{acc:.0f} % of {share:.0f} %")
+        print(f"| {choice} | " + " | ".join(cells) + " |")
+    _figure(results, args, Path(args.out))
+
+
+def _figure(results, args, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(args.choices), figsize=(5 * len(args.choices), 4.6),
+                             squeeze=False, constrained_layout=True)
+    for ax, choice in zip(axes[0], args.choices):
+        errors, _, x_hat, x_t, _ = results[(args.robot, choice, 0)]
+        order = np.argsort(errors)
+        art = ax.scatter(x_hat[order, 0], x_hat[order, 1], c=np.clip(errors[order], 1e-4, 0.1),
+                         s=3, cmap="viridis", norm=matplotlib.colors.LogNorm(1e-4, 0.1))
+        ax.scatter(x_t[:, 0], x_t[:, 1], s=2, c="red", label="correspondences")
+        ax.set_title(f"source data: {choice} (seed 0)\nwithin 1 cm: {np.mean(errors <= 0.01):.0%}")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.legend(loc="lower left", fontsize=8)
+    fig.colorbar(art, ax=axes[0].tolist(), label="transfer error (m), log scale")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"transfer_error_{args.robot}.png"
+    fig.savefig(path, dpi=110)
+    print(f"\nfigure: {path}")
+
+
+if __name__ == "__main__":
+    main()
