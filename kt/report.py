@@ -19,6 +19,8 @@ Conventions used by every number here:
 
 from __future__ import annotations
 
+import functools
+
 import math
 import re
 from dataclasses import dataclass
@@ -503,39 +505,39 @@ def _claim_two_link_accuracy(frame):
 # --------------------------------------------------------------------------- claims: three-link
 
 
-def _fig4_label(frame) -> str:
-    found = _need_transfers(frame, "fig4", "lpa")
+def _fig4_label(frame, experiment="fig4") -> str:
+    found = _need_transfers(frame, experiment, "lpa")
     return found.get(900.0, next(iter(found.values())))
 
 
-def _claim_fig4_boost(frame):
-    label = _fig4_label(frame)
-    lift = _lift(frame, "fig4", label)
+def _claim_fig4_boost(frame, experiment="fig4"):
+    label = _fig4_label(frame, experiment)
+    lift = _lift(frame, experiment, label)
     return f"{label} at {lift.time:g} s: {_fmt_paired(lift)}", lift.mean > 0
 
 
-def _claim_fig4_degrades(frame):
-    label = _fig4_label(frame)
-    at = transfer_time(frame, "fig4", label)
-    curve = paired_curve(frame, "fig4", label)
+def _claim_fig4_degrades(frame, experiment="fig4"):
+    label = _fig4_label(frame, experiment)
+    at = transfer_time(frame, experiment, label)
+    curve = paired_curve(frame, experiment, label)
     below = curve[(curve["time"] >= at - _TOL) & (curve["mean"] < 0)]
     crossing = float(below["time"].iloc[0]) if len(below) else None
-    final = _final(frame, "fig4", label)
+    final = _final(frame, experiment, label)
     when = "never" if crossing is None else f"{crossing:g} s"
     text = f"{label} first below scratch: {when}; final ({final.time:g} s): {_fmt_paired(final)}"
     return text, final.mean < 0 and crossing is not None and crossing > at + _TOL
 
 
-def _claim_fig4_accuracy(frame):
-    label = _fig4_label(frame)
-    values = _accuracy(frame, "fig4", label)
+def _claim_fig4_accuracy(frame, experiment="fig4"):
+    label = _fig4_label(frame, experiment)
+    values = _accuracy(frame, experiment, label)
     close = abs(values.mean() - PAPER_ACCURACY_THREE_LINK) <= ACCURACY_TOLERANCE
     return f"{label}: {_fmt_series(values)}", close
 
 
-def _claim_fig4_accuracy_aim(frame):
-    label = _fig4_label(frame)
-    values = _accuracy(frame, "fig4", label)
+def _claim_fig4_accuracy_aim(frame, experiment="fig4"):
+    label = _fig4_label(frame, experiment)
+    values = _accuracy(frame, experiment, label)
     return f"{label}: {_fmt_series(values)}", values.mean() >= ACCURACY_AIM
 
 
@@ -641,10 +643,25 @@ FIG5_CLAIMS = (
      "asymptotic performance suffers from negative transfer", _claim_large_thresholds),
 )
 
+# The same Fig. 4 claims on the fig4_uniform preset: source experience uniform over the source's
+# joint limits instead of around the correspondences.
+UNIFORM_CLAIMS = (
+    ("h_u", "instant boost at the transfer at 900 s (uniform source data)",
+     "\"an instant performance boost\" (Fig. 4b)",
+     functools.partial(_claim_fig4_boost, experiment="fig4_uniform")),
+    ("i_u", "degradation: lpa@900 falls below scratch after the transfer and ends below it "
+     "(uniform source data)", "degrades after about 1800 s (negative transfer)",
+     functools.partial(_claim_fig4_degrades, experiment="fig4_uniform")),
+    ("j_u", f"LPA transfer accuracy at 0.01 m about 92.75 % (± {ACCURACY_TOLERANCE * 100:g} points)"
+     " (uniform source data)", "about 92.75 %",
+     functools.partial(_claim_fig4_accuracy, experiment="fig4_uniform")),
+)
+
 CLAIM_SECTIONS = (
     ("Two-link (Fig. 3)", TWO_LINK_CLAIMS),
     ("Three-link (Fig. 4)", THREE_LINK_CLAIMS),
     ("Thresholds (Fig. 5)", FIG5_CLAIMS),
+    ("Three-link with uniform source data (fig4_uniform)", UNIFORM_CLAIMS),
 )
 
 
