@@ -37,20 +37,34 @@ def _positive(key: str, value: Any) -> None:
            "it must be a positive number")
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _integer(key: str, value: Any, low: int, allowed: str) -> None:
+    _check(isinstance(value, int) and not isinstance(value, bool) and value >= low, key, value, allowed)
+
+
 @dataclass
 class ArmConfig:
     lengths: List[float] = field(default_factory=lambda: [0.7, 0.4])
-    joint_limits: List[List[float]] = field(default_factory=lambda: [[-1.5707963267948966, 0.0], [0.4, 2.9]])
+    # List[Any], not List[List[float]]: OmegaConf 2.3 rejects integers inside nested typed lists
+    # ("Value -1 (int) is incompatible with type hint 'float'" for [[-1, 0], ...]); validate()
+    # checks every pair and stores floats.
+    joint_limits: List[Any] = field(default_factory=lambda: [[-1.5707963267948966, 0.0], [0.4, 2.9]])
 
     def validate(self, key: str) -> None:
         _check(len(self.lengths) >= 1, f"{key}.lengths", self.lengths, "give at least one link length")
         for i, length in enumerate(self.lengths):
             _positive(f"{key}.lengths[{i}]", length)
         _check(len(self.joint_limits) == len(self.lengths), f"{key}.joint_limits", self.joint_limits,
-               f"give one [lower, upper] pair per link ({len(self.lengths)} links)")
+               f"give one [lower, upper] pair per link: {key}.lengths={list(self.lengths)} has "
+               f"{len(self.lengths)} link(s)")
         for i, pair in enumerate(self.joint_limits):
-            _check(len(pair) == 2 and all(math.isfinite(v) for v in pair) and pair[0] < pair[1],
-                   f"{key}.joint_limits[{i}]", list(pair), "it must be [lower, upper] radians with lower < upper")
+            numbers = isinstance(pair, (list, tuple)) and len(pair) == 2 and all(map(_is_number, pair))
+            _check(numbers and pair[0] < pair[1], f"{key}.joint_limits[{i}]", pair,
+                   "it must be [lower, upper] radians with lower < upper")
+        self.joint_limits = [[float(v) for v in pair] for pair in self.joint_limits]
 
     def arm(self) -> PlanarArm:
         return PlanarArm(self.lengths, self.joint_limits)
@@ -86,7 +100,7 @@ class ExplorerConfig:
 
     def validate(self) -> None:
         _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
-        _check(self.k >= 1, "explorer.k", self.k, "it must be an integer >= 1")
+        _integer("explorer.k", self.k, 1, "it must be an integer >= 1")
         _check(self.weights in WEIGHTS, "explorer.weights", self.weights, f"valid: {', '.join(WEIGHTS)}")
         _check(math.isfinite(self.noise) and self.noise >= 0, "explorer.noise", self.noise,
                "it must be a fraction of the joint range >= 0")
@@ -94,8 +108,8 @@ class ExplorerConfig:
                f"valid: {', '.join(GOAL_REGIONS)}")
         _positive("explorer.goal_cell", self.goal_cell)
         _positive("explorer.rate", self.rate)
-        _check(self.motor_babbling >= 1, "explorer.motor_babbling", self.motor_babbling,
-               "it must be an integer >= 1 (an empty model needs a first random command)")
+        _integer("explorer.motor_babbling", self.motor_babbling, 1,
+                 "it must be an integer >= 1 (an empty model needs a first random command)")
 
 
 @dataclass
@@ -123,16 +137,16 @@ class TransferConfig:
         if self.threshold is not None:
             _positive("transfer.threshold", self.threshold)
         if self.n_source is not None:
-            _check(self.n_source >= 1, "transfer.n_source", self.n_source, "it must be >= 1 or null (as many as a scratch run collects)")
+            _integer("transfer.n_source", self.n_source, 1, "it must be an integer >= 1 or null (as many as a scratch run collects)")
         _check(self.source_data in SOURCE_DATA, "transfer.source_data", self.source_data,
                f"valid: {', '.join(SOURCE_DATA)}")
         _check(math.isfinite(self.source_spread) and self.source_spread >= 0, "transfer.source_spread",
                self.source_spread, "it must be a fraction of the joint range >= 0")
         _positive("transfer.c_min", self.c_min)
         if self.n_min is not None:
-            _check(self.n_min >= 2, "transfer.n_min", self.n_min, "it must be an integer >= 2 or null (D + 1)")
-        _check(self.max_components >= 1, "transfer.max_components", self.max_components, "it must be >= 1")
-        _check(self.n_restarts >= 1, "transfer.n_restarts", self.n_restarts, "it must be >= 1")
+            _integer("transfer.n_min", self.n_min, 2, "it must be an integer >= 2 or null (D + 1)")
+        _integer("transfer.max_components", self.max_components, 1, "it must be an integer >= 1")
+        _integer("transfer.n_restarts", self.n_restarts, 1, "it must be an integer >= 1")
         _positive("transfer.reg_covar", self.reg_covar)
         _positive("transfer.weight", self.weight)
         if self.weight_decay is not None:

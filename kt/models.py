@@ -47,6 +47,12 @@ def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, dist
         total += w
         for c in range(d):
             out[c] += w * q_store[p, c]
+    if total == 0.0:  # every squared distance overflowed (a goal ~1e154 m away): weigh alike
+        for j in range(found):
+            w = group_weights[group[best_i[j]]]
+            total += w
+            for c in range(d):
+                out[c] += w * q_store[best_i[j], c]
     for c in range(d):
         out[c] /= total
     return found
@@ -189,6 +195,8 @@ class NearestNeighbourInverse:
         x = np.ascontiguousarray(x, dtype=float)
         if x.ndim != 2 or x.shape[1] != self._m:
             raise ValueError(f"goals must have shape (n, {self._m}), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("goals must be finite (no NaN or inf)")
         out = np.empty((x.shape[0], self._d))
         predict_many(self.q_, self.coords_, self.group_, self.active_, self.nxt_, self.nodes_,
                      self.split_, x, self.k, self.weights == "distance", self.group_weights_, out)

@@ -100,6 +100,20 @@ def write_results(directory, rows, config_hash: str = "", meta: dict | None = No
     return path
 
 
+def set_aside(path) -> Path:
+    """Rename ``path`` to the first free ``NAME.orphaned-N.csv`` beside it; return the new path."""
+    path = Path(path)
+    for n in range(1, 10_000):
+        aside = path.with_name(f"{path.stem}.orphaned-{n}{path.suffix}")
+        try:
+            os.link(path, aside)  # fails if taken: never replaces another set-aside file
+        except FileExistsError:
+            continue
+        os.unlink(path)
+        return aside
+    raise ResultsError(f"{path}: too many set-aside results files beside it")
+
+
 def completed_config_hash(directory) -> str | None:
     """The config hash recorded beside a finished ``results.csv``, or None if there is none."""
     directory = Path(directory)

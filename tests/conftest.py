@@ -1,0 +1,79 @@
+"""Shared fixtures: composing kt's Hydra config in-process, and running ``kt-run`` as a user would.
+
+``compose(*overrides)`` composes ``kt.conf/config.yaml`` exactly as ``kt-run`` does (the schema
+registered, ``version_base="1.3"``) and returns the DictConfig; ``settings_for(*overrides)``
+turns it into validated ``Settings``. ``kt_run(cwd, *overrides)`` runs the installed console
+script in a subprocess with ``hydra.run.dir=<cwd>/run`` unless an override sets it.
+``SMALL`` is a 60-second schedule that keeps every end-to-end run well under a second of compute.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
+
+
+def kt_run_executable() -> str | None:
+    """The ``kt-run`` beside the running interpreter (the project's venv), else on PATH."""
+    beside = Path(sys.executable).parent / "kt-run"
+    return str(beside) if beside.exists() else shutil.which("kt-run")
+
+
+def run_kt(cwd: Path, *overrides: str, env: dict | None = None, timeout: float = 120.0):
+    """Run ``kt-run OVERRIDES`` in ``cwd``; return the CompletedProcess (text, never raises on rc)."""
+    executable = kt_run_executable()
+    if executable is None:
+        pytest.skip("kt-run is not installed (pip install -e .)")
+    args = list(overrides)
+    if not any(a.startswith("hydra.run.dir=") for a in args):
+        args.append(f"hydra.run.dir={Path(cwd) / 'run'}")
+    environment = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    environment["KT_NO_PROGRESS"] = "1"
+    environment.update(env or {})
+    Path(cwd).mkdir(parents=True, exist_ok=True)
+    return subprocess.run([executable, *args], cwd=cwd, env=environment, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="session")
+def kt_run():
+    """``kt_run(cwd, *overrides, env=None)`` -> CompletedProcess of the console script."""
+    return run_kt
+
+
+@pytest.fixture(scope="session")
+def compose():
+    """``compose(*overrides)`` -> the DictConfig ``kt-run`` would hand to its job (with the
+    ``hydra`` node too if ``return_hydra_config=True``)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+
+    from kt.config import register_schemas
+
+    register_schemas()
+
+    def _compose(*overrides: str, return_hydra_config: bool = False):
+        with initialize_config_module(config_module="kt.conf", version_base="1.3"):
+            with warnings.catch_warnings():
+                # conf/hydra/launcher/*.yaml shadow the plugins' schemas on purpose (see kt.cli)
+                warnings.filterwarnings("ignore", message=r"\s*'hydra/launcher/")
+                return hydra_compose(config_name="config", overrides=list(overrides),
+                                     return_hydra_config=return_hydra_config)
+
+    return _compose
+
+
+@pytest.fixture(scope="session")
+def settings_for(compose):
+    """``settings_for(*overrides)`` -> validated ``kt.config.Settings`` (raises ConfigError)."""
+    from kt.config import settings_from_config
+
+    return lambda *overrides: settings_from_config(compose(*overrides))

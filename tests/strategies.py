@@ -1,0 +1,149 @@
+"""Hypothesis strategies shared by the property-based tests (one module, as attrs does), and
+the brute-force references the k-d tree is checked against.
+
+Everything here draws plain numbers or numpy arrays; tests build kt objects from them. Array
+strategies that need many random values draw a seed and use a ``numpy.random.Generator``: the
+examples stay cheap to generate and shrink towards small sizes and seed 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+
+from kt import kdtree
+from kt.models import NearestNeighbourInverse
+
+# Modest example counts and no deadline: numba-compiled code and the first BLAS call of a
+# process have one-off costs that a per-example deadline would report as flaky.
+PROPERTY = settings(max_examples=50, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FEW = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+seeds = st.integers(min_value=0, max_value=2**32 - 1)
+angles = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False)
+link_lengths = st.floats(min_value=0.05, max_value=2.0, allow_nan=False)
+scales = st.floats(min_value=0.1, max_value=10.0, allow_nan=False)
+
+
+@st.composite
+def arms(draw, min_joints: int = 1, max_joints: int = 4):
+    """``(lengths (d,), joint_limits (d, 2))`` of a valid planar arm: positive metres, lower < upper."""
+    d = draw(st.integers(min_joints, max_joints))
+    lengths = draw(st.lists(link_lengths, min_size=d, max_size=d))
+    lower = draw(st.lists(st.floats(-math.pi, math.pi - 0.1), min_size=d, max_size=d))
+    width = draw(st.lists(st.floats(0.1, math.pi), min_size=d, max_size=d))
+    limits = [[lo, lo + w] for lo, w in zip(lower, width)]
+    return np.array(lengths), np.array(limits)
+
+
+@st.composite
+def joint_configurations(draw, d: int, max_rows: int = 16):
+    """Joint angles ``q`` (n, d) in radians, anywhere in [-2 pi, 2 pi] (forward kinematics
+    does not care about limits)."""
+    n = draw(st.integers(1, max_rows))
+    rng = np.random.default_rng(draw(seeds))
+    return rng.uniform(-2 * math.pi, 2 * math.pi, size=(n, d))
+
+
+@st.composite
+def affine_problems(draw, max_dim: int = 6):
+    """A planted, well-conditioned affine map ``z_t = z_s @ M.T + b`` and generic sources.
+
+    Returns ``(z_source (n, D), z_target (n, D), M (D, D), b (D,))`` with ``n >= D + 2`` points
+    in general position (singular values of M and of the source spread in [0.3, 3]).
+    """
+    D = draw(st.integers(1, max_dim))
+    n = draw(st.integers(D + 2, 6 * D + 12))
+    rng = np.random.default_rng(draw(seeds))
+
+    def well_conditioned():
+        u, _ = np.linalg.qr(rng.normal(size=(D, D)))
+        v, _ = np.linalg.qr(rng.normal(size=(D, D)))
+        return u @ np.diag(rng.uniform(0.3, 3.0, size=D)) @ v
+
+    offset = draw(st.floats(-100.0, 100.0))
+    z_source = rng.normal(size=(n, D)) @ well_conditioned() + offset
+    M, b = well_conditioned(), rng.uniform(-5.0, 5.0, size=D)
+    return z_source, z_source @ M.T + b, M, b
+
+
+@st.composite
+def point_clouds(draw, dim: int = 2, max_points: int = 300):
+    """Points (n, dim): either floats, or a small integer grid full of duplicates and ties."""
+    n = draw(st.integers(1, max_points))
+    rng = np.random.default_rng(draw(seeds))
+    kind = draw(st.sampled_from(["float", "grid", "line"]))
+    if kind == "float":
+        return rng.normal(size=(n, dim))
+    if kind == "grid":
+        side = draw(st.integers(1, 5))
+        return rng.integers(0, side, size=(n, dim)).astype(float)
+    t = np.sort(rng.uniform(0.0, 1.0, size=n))  # sorted points on a line: the tree's worst case
+    return np.outer(t, rng.normal(size=dim))
+
+
+@st.composite
+def training_sets(draw, d: int = 2, m: int = 2, max_points: int = 200):
+    """``(q (n, d), x (n, m))`` with pairwise distinct positions ``x`` (no two rows equal)."""
+    n = draw(st.integers(1, max_points))
+    rng = np.random.default_rng(draw(seeds))
+    x = np.unique(rng.uniform(-1.0, 1.0, size=(n, m)).round(6), axis=0)
+    x = x[rng.permutation(len(x))]
+    return rng.uniform(-3.0, 3.0, size=(len(x), d)), x
+
+
+# ----------------------------------------------------------------------------- references
+# Brute-force references for the k-d tree (kt.kdtree), used by test_models and test_properties.
+def filled(points, capacity=16):
+    """A model whose tree holds ``points`` (n, m), inserted one row at a time in order."""
+    model = NearestNeighbourInverse(k=1, capacity=capacity)
+    for row in points:  # one at a time: the insertion path exploration uses
+        model.partial_fit(np.zeros((1, 1)), row[None, :])
+    return model
+
+
+def tree_knn(model, query, k):
+    """``kdtree.knn`` on the model's arrays: (indices, squared distances) nearest first."""
+    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
+    stack_bound = np.empty(kdtree.STACK_SIZE)
+    best_d2, best_i = np.empty(k), np.empty(k, dtype=np.int64)
+    found = kdtree.knn(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
+                       np.ascontiguousarray(query, dtype=float), k, stack_node, stack_bound,
+                       best_d2, best_i)
+    return best_i[:found].copy(), best_d2[:found].copy()
+
+
+def squared_distances(points, query):
+    d2 = np.zeros(len(points))
+    for c in range(points.shape[1]):  # the same operations, in the same order, as kdtree.knn
+        d2 = d2 + (points[:, c] - query[c]) ** 2
+    return d2
+
+
+def brute_knn(points, active, query, k):
+    """The k nearest active points by brute force; equal distances go to the smaller index."""
+    idx = np.flatnonzero(active)
+    d2 = squared_distances(points[idx], query)
+    order = np.lexsort((idx, d2))[:k]
+    return idx[order], d2[order]
+
+
+def assert_knn_matches_brute_force(model, points, active, queries, ks):
+    for k in ks:
+        for query in queries:
+            got_i, got_d2 = tree_knn(model, query, k)
+            want_i, want_d2 = brute_knn(points, active, query, k)
+            np.testing.assert_array_equal(got_i, want_i, err_msg=f"k={k}, query={query}")
+            np.testing.assert_array_equal(got_d2, want_d2)
+
+
+def tree_within(model, query, radius):
+    out = np.empty(model.n_stored, dtype=np.int64)
+    count = kdtree.within(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
+                          np.ascontiguousarray(query, dtype=float), radius,
+                          np.empty(kdtree.STACK_SIZE, dtype=np.int64), out)
+    return np.sort(out[:count])

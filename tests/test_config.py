@@ -1,0 +1,184 @@
+"""kt.config: every shipped config composes into valid Settings; every bad value is one
+ConfigError naming the key, the value and what is allowed (in-process; tests/test_cli.py checks
+the same through kt-run)."""
+
+from __future__ import annotations
+
+import re
+from importlib import resources
+
+import pytest
+
+from kt.config import (
+    ConfigError,
+    ExplorerConfig,
+    ScheduleConfig,
+    Settings,
+    TransferConfig,
+    settings_from_config,
+)
+
+
+def group_options(group: str) -> list[str]:
+    folder = resources.files("kt.conf") / group
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+# ----------------------------------------------------------------------------- composition
+def test_defaults_are_the_documented_run(settings_for):
+    """INTERFACE.md: two-link robots, LPA transfer at 180 s, seed 0."""
+    settings = settings_for()
+    assert settings.robot.name == "two_link" and settings.transfer.method == "lpa"
+    assert settings.schedule.transfer_at == 180.0 and settings.seed == 0
+    assert settings.run_label == "lpa@180"
+    assert Settings().validate().seed == 0  # the schema's own defaults are valid too
+
+
+@pytest.mark.parametrize("robot", group_options("robot"))
+@pytest.mark.parametrize("transfer", group_options("transfer"))
+def test_every_robot_and_transfer_composes(settings_for, robot, transfer):
+    schedule = "three_link" if robot == "three_link" else "two_link"
+    settings = settings_for(f"robot={robot}", f"transfer={transfer}", f"schedule={schedule}")
+    assert settings.robot.name == robot and settings.transfer.method == transfer
+    pair = settings.robot.pair()
+    assert pair.source.n_joints == pair.target.n_joints
+
+
+@pytest.mark.parametrize("experiment", group_options("experiment"))
+def test_every_preset_condition_composes_and_its_sweep_names_only_known_conditions(
+        compose, experiment):
+    full = compose(f"experiment={experiment}", return_hydra_config=True)
+    cfg = compose(f"experiment={experiment}")
+    conditions = list(cfg.conditions)
+    assert conditions, f"experiment {experiment} defines no conditions"
+    for name in conditions:  # what `condition=NAME` does, without composing again
+        chosen = cfg.copy()
+        chosen.condition = name
+        assert settings_from_config(chosen).experiment == experiment
+    swept = str(full.hydra.sweeper.params.get("condition", "")).split(",")
+    assert set(swept) <= set(conditions), f"{experiment} sweeps unknown conditions"
+
+
+def test_a_condition_applies_its_overrides(settings_for):
+    settings = settings_for("experiment=fig5", "condition=lpa@900_thr0.005")
+    assert (settings.transfer.method, settings.transfer.threshold) == ("lpa", 0.005)
+    assert settings.schedule.transfer_at == 900.0 and settings.robot.name == "three_link"
+    assert settings.run_label == "lpa@900 thr=0.005"
+    assert settings_for("experiment=fig3a", "condition=scratch").run_label == "scratch"
+
+
+def test_an_unknown_condition_lists_the_presets_conditions(settings_for):
+    with pytest.raises(ConfigError, match=r"condition='nope' is not allowed: valid conditions: "
+                                          r"scratch, pa@60, pa@120, pa@180, pa@240"):
+        settings_for("experiment=fig3a", "condition=nope")
+
+
+# ----------------------------------------------------------------------------- bad values
+BAD_VALUES = [
+    # (override, key named in the message, what the message says is allowed)
+    ("schedule.duration=-5", "schedule.duration=-5.0", "positive"),
+    ("schedule.duration=0", "schedule.duration=0.0", "positive"),
+    ("schedule.duration=inf", "schedule.duration=inf", "positive"),
+    ("schedule.duration=nan", "schedule.duration=nan", "positive"),
+    ("schedule.eval_every=0", "schedule.eval_every=0.0", "positive"),
+    ("schedule.eval_every=-60", "schedule.eval_every=-60.0", "positive"),
+    ("schedule.transfer_at=2000", "schedule.transfer_at=2000.0", r"inside the run.*\(1000\)"),
+    ("schedule.transfer_at=0", "schedule.transfer_at=0.0", "inside the run"),
+    ("schedule.transfer_at=-30", "schedule.transfer_at=-30.0", "inside the run"),
+    ("schedule.transfer_at=3", "schedule.transfer_at=3.0", "at least 7 correspondences"),
+    ("transfer.threshold=-1", "transfer.threshold=-1.0", "positive"),
+    ("transfer.threshold=0", "transfer.threshold=0.0", "positive"),
+    ("transfer.c_min=0", "transfer.c_min=0.0", "positive"),
+    ("transfer.n_min=1", "transfer.n_min=1", ">= 2 or null"),
+    ("transfer.max_components=0", "transfer.max_components=0", ">= 1"),
+    ("transfer.n_restarts=0", "transfer.n_restarts=0", ">= 1"),
+    ("transfer.reg_covar=-1e-6", "transfer.reg_covar=-1e-06", "positive"),
+    ("transfer.n_source=0", "transfer.n_source=0", ">= 1 or null"),
+    ("transfer.source_data=random", "transfer.source_data='random'", "uniform, babbling, correspondence"),
+    ("transfer.source_spread=-0.1", "transfer.source_spread=-0.1", ">= 0"),
+    ("transfer.method=cca", "transfer.method='cca'", "none, pa, lpa"),
+    ("explorer.k=0", "explorer.k=0", ">= 1"),
+    ("explorer.noise=-0.1", "explorer.noise=-0.1", ">= 0"),
+    ("explorer.weights=gaussian", "explorer.weights='gaussian'", "distance, uniform"),
+    ("explorer.goal_region=sphere", "explorer.goal_region='sphere'", "box, workspace"),
+    ("explorer.goal_cell=0", "explorer.goal_cell=0.0", "positive"),
+    ("explorer.rate=0", "explorer.rate=0.0", "positive"),
+    ("explorer.motor_babbling=0", "explorer.motor_babbling=0", ">= 1"),
+    ("robot.target.lengths=[0.7,-0.4]", "robot.target.lengths[1]=-0.4", "positive"),
+    ("robot.target.lengths=[0.7,0.0]", "robot.target.lengths[1]=0.0", "positive"),
+    ("robot.target.lengths=[]", "robot.target.lengths=[]", "at least one link"),
+    ("robot.target.joint_limits=[[0.0,-1.0],[0.4,2.9]]", "robot.target.joint_limits[0]=[0.0, -1.0]",
+     "lower < upper"),
+    ("robot.target.joint_limits=[[0.4,2.9]]", "robot.target.joint_limits=", "one .* pair per link"),
+    ("robot.source.lengths=[0.5,0.5,0.5]", "robot.source.joint_limits=", "one .* pair per link"),
+    ("seed=-1", "seed=-1", ">= 0"),
+    ("evaluation.spacing=0", "evaluation.spacing=0.0", "positive"),
+    ("evaluation.tolerance=-0.01", "evaluation.tolerance=-0.01", "positive"),
+]
+
+
+@pytest.mark.parametrize("override, key, allowed", BAD_VALUES, ids=[b[0] for b in BAD_VALUES])
+def test_each_bad_value_is_one_sentence_naming_key_value_and_what_is_allowed(
+        settings_for, override, key, allowed):
+    with pytest.raises(ConfigError) as raised:
+        settings_for(override)
+    message = str(raised.value)
+    assert "\n" not in message
+    assert message.startswith(key), message
+    assert " is not allowed: " in message
+    assert re.search(allowed, message), message
+
+
+def test_transfer_time_is_not_checked_when_nothing_is_transferred(settings_for):
+    settings = settings_for("transfer=none", "schedule.transfer_at=5000")
+    assert settings.run_label == "scratch"
+
+
+def test_config_error_is_a_value_error():
+    assert issubclass(ConfigError, ValueError)
+
+
+def test_thresholds_may_be_null(settings_for):
+    assert settings_for("transfer.threshold=null").transfer.threshold is None
+    assert settings_for("transfer.threshold=0.005").run_label == "lpa@180 thr=0.005"
+
+
+def test_integer_joint_limits_are_accepted(settings_for):
+    settings = settings_for("robot.target.joint_limits=[[-1,0],[0.4,2.9]]")
+    assert settings.robot.target.joint_limits == [[-1.0, 0.0], [0.4, 2.9]]
+
+
+@pytest.mark.parametrize("settings", [
+    Settings(explorer=ExplorerConfig(k=1.5)),
+    Settings(explorer=ExplorerConfig(motor_babbling=2.5)),
+    Settings(transfer=TransferConfig(max_components=2.5)),
+], ids=["explorer.k", "explorer.motor_babbling", "transfer.max_components"])
+def test_non_integer_counts_are_rejected_without_hydra(settings):
+    with pytest.raises(ConfigError, match="integer"):
+        settings.validate()
+
+
+# ----------------------------------------------------------------------------- schedule
+@pytest.mark.parametrize("duration, every, expected", [
+    (60.0, 30.0, [0.0, 30.0, 60.0]),
+    (90.0, 60.0, [0.0, 60.0, 90.0]),
+    (60.0, 1000.0, [0.0, 60.0]),
+    (1.0, 0.25, [0.0, 0.25, 0.5, 0.75, 1.0]),
+])
+def test_evaluation_times_are_every_multiple_and_the_end(duration, every, expected):
+    assert ScheduleConfig(duration, every, 30.0).evaluation_times() == expected
+
+
+def test_paper_schedule_has_eighteen_evaluations(settings_for):
+    times = settings_for().schedule.evaluation_times()
+    assert times[:3] == [0.0, 60.0, 120.0] and times[-2:] == [960.0, 1000.0] and len(times) == 18
+
+
+# ----------------------------------------------------------------------------- identity
+def test_config_hash_follows_what_decides_the_results(settings_for):
+    base = settings_for()
+    assert base.config_hash() == settings_for().config_hash()
+    assert base.config_hash() != settings_for("seed=1").config_hash()
+    assert base.config_hash() != settings_for("transfer=pa").config_hash()
+    preset = settings_for("experiment=fig3a", "condition=pa@60")
+    assert preset.config_hash() == settings_for("experiment=fig3a", "condition=pa@60").config_hash()

@@ -1,0 +1,161 @@
+"""kt.experiment.run end to end on tiny schedules: the rows' schedule, determinism, no state
+leaking between runs, and transfers that keep nothing or learn from degenerate data."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from kt.experiment import run
+from kt.results import COLUMNS, NUMERIC_COLUMNS, write_results
+
+SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
+
+
+def quiet_run(settings):
+    """``run`` without the RuntimeWarnings small LPA clusters give (degenerate covariances)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return run(settings)
+
+
+def csv_bytes(tmp_path, rows, name):
+    return write_results(tmp_path / name, rows, config_hash="test").read_bytes()
+
+
+def assert_no_nan(rows):
+    for row in rows:
+        for column in NUMERIC_COLUMNS:
+            value = row[column]
+            assert value is None or math.isfinite(value), f"{column}={value!r} in {row}"
+
+
+@pytest.fixture(scope="module")
+def lpa_rows(settings_for):
+    return quiet_run(settings_for(*SMALL))
+
+
+# ----------------------------------------------------------------------------- the schedule
+def test_rows_follow_the_interface_schedule(lpa_rows):
+    assert [r["time"] for r in lpa_rows] == [0.0, 30.0, 60.0]
+    assert all(set(COLUMNS) <= set(r) for r in lpa_rows)
+    assert [r["n_own"] for r in lpa_rows] == [0, 30, 60]
+    first, at_transfer, last = lpa_rows
+    assert first["label"] == "lpa@30" and first["transfer_at"] == 30.0 and first["robot"] == "two_link"
+    assert first["transfer_accuracy"] is None and first["reuse_fraction"] is None
+    assert first["n_transferred"] == 0
+    # an evaluation at the transfer time sees the model after the transfer
+    assert at_transfer["n_transferred"] > 0 and 0.0 <= at_transfer["transfer_accuracy"] <= 1.0
+    assert at_transfer["reuse_fraction"] == 1.0 and last["n_transferred"] == at_transfer["n_transferred"]
+    assert_no_nan(lpa_rows)
+
+
+def test_scratch_rows_have_no_transfer_columns(settings_for):
+    rows = run(settings_for(*SMALL, "transfer=none"))
+    assert all(r["label"] == "scratch" and r["transfer"] == "none" for r in rows)
+    assert all(r["transfer_at"] is None and r["threshold"] is None for r in rows)
+    assert all(r["n_transferred"] == 0 and r["transfer_accuracy"] is None for r in rows)
+
+
+def test_a_transfer_between_evaluations_happens_at_its_own_time(settings_for):
+    rows = quiet_run(settings_for("schedule.duration=90", "schedule.eval_every=30",
+                                  "schedule.transfer_at=45"))
+    assert [r["n_transferred"] > 0 for r in rows] == [False, False, True, True]
+    assert [r["n_own"] for r in rows] == [0, 30, 60, 90]
+
+
+def test_a_transfer_at_the_last_evaluation(settings_for):
+    rows = quiet_run(settings_for("schedule.duration=60", "schedule.eval_every=30",
+                                  "schedule.transfer_at=60"))
+    assert [r["n_transferred"] > 0 for r in rows] == [False, False, True]
+
+
+def test_the_scratch_twin_explores_identically_before_the_transfer(settings_for):
+    schedule = ("schedule.duration=90", "schedule.eval_every=30", "schedule.transfer_at=60")
+    scratch = run(settings_for(*schedule, "transfer=none"))
+    lpa = quiet_run(settings_for(*schedule))
+    for a, b in zip(scratch[:2], lpa[:2]):
+        assert (a["reaching_rate"], a["mean_error"]) == (b["reaching_rate"], b["mean_error"])
+
+
+# ----------------------------------------------------------------------------- thresholds
+def test_a_threshold_that_keeps_no_point_completes_like_scratch(settings_for):
+    """transfer.threshold=1e-9: n_transferred 0 and reuse_fraction 0, and the curve is scratch's."""
+    rows = quiet_run(settings_for(*SMALL, "transfer.threshold=1e-9"))
+    assert [r["n_transferred"] for r in rows] == [0, 0, 0]
+    assert [r["reuse_fraction"] for r in rows] == [None, 0.0, 0.0]
+    assert rows[1]["transfer_accuracy"] is not None  # measured before the filter
+    assert rows[1]["label"] == "lpa@30 thr=1e-09" and rows[1]["threshold"] == 1e-9
+    assert_no_nan(rows)
+    scratch = run(settings_for(*SMALL, "transfer=none"))
+    assert [r["reaching_rate"] for r in rows] == [r["reaching_rate"] for r in scratch]
+
+
+def test_a_loose_threshold_keeps_what_it_should(settings_for, lpa_rows):
+    rows = quiet_run(settings_for(*SMALL, "transfer.threshold=0.01"))
+    assert 0.0 < rows[1]["reuse_fraction"] <= 1.0
+    assert rows[1]["n_transferred"] <= lpa_rows[1]["n_transferred"]
+    assert rows[1]["reuse_fraction"] == pytest.approx(rows[1]["n_transferred"] / 60)
+
+
+# ----------------------------------------------------------------------------- degenerate data
+@pytest.mark.parametrize("overrides", [
+    ("transfer=pa",),
+    ("transfer.source_data=uniform",),
+    ("transfer.source_data=babbling",),
+    ("explorer.noise=0",),                       # noiseless babbling: many repeated commands
+    ("explorer.noise=0", "transfer=pa"),
+    ("explorer.k=1", "explorer.goal_region=workspace"),
+    ("transfer.max_components=1",),
+], ids=lambda o: " ".join(o))
+def test_runs_never_produce_nan(settings_for, overrides):
+    assert_no_nan(quiet_run(settings_for(*SMALL, *overrides)))
+
+
+def test_a_transfer_from_the_fewest_correspondences_allowed(settings_for):
+    """Two-link: D = 4, so 7 correspondences (2d + 3) is the least the config allows."""
+    for method in ("pa", "lpa"):
+        rows = quiet_run(settings_for("schedule.duration=14", "schedule.eval_every=7",
+                                      "schedule.transfer_at=7", f"transfer={method}"))
+        assert rows[1]["n_own"] == 7 and rows[1]["n_transferred"] > 0
+        assert_no_nan(rows)
+
+
+def test_three_link_robots_run(settings_for):
+    rows = quiet_run(settings_for("robot=three_link", "schedule=three_link", *SMALL))
+    assert rows[-1]["robot"] == "three_link" and rows[-1]["n_transferred"] > 0
+    assert_no_nan(rows)
+
+
+# ----------------------------------------------------------------------------- determinism
+def test_the_same_seed_gives_identical_bytes(tmp_path, settings_for, lpa_rows):
+    again = quiet_run(settings_for(*SMALL))
+    assert again == lpa_rows
+    assert csv_bytes(tmp_path, again, "a") == csv_bytes(tmp_path, lpa_rows, "b")
+
+
+def test_different_seeds_differ(settings_for, lpa_rows):
+    other = quiet_run(settings_for(*SMALL, "seed=1"))
+    assert [r["reaching_rate"] for r in other] != [r["reaching_rate"] for r in lpa_rows]
+    assert other[0]["seed"] == 1
+
+
+def test_no_state_leaks_between_runs_in_one_process(tmp_path, settings_for, lpa_rows):
+    """Other runs (other seeds, maps, robots) between two seed-0 runs change nothing."""
+    for overrides in (("seed=7",), ("transfer=pa", "seed=3"), ("transfer=none",),
+                      ("robot=three_link", "schedule=three_link"), ("explorer.k=1",)):
+        quiet_run(settings_for(*SMALL, *overrides))
+    assert quiet_run(settings_for(*SMALL)) == lpa_rows
+
+
+def test_evaluation_points_cannot_be_changed_by_a_caller(settings_for):
+    """The test points are cached per robot: the cached array must be read-only."""
+    from kt.evaluate import evaluation_points
+
+    points = evaluation_points(settings_for().robot.pair().target)
+    with pytest.raises(ValueError):
+        points[0, 0] = 99.0
+    assert np.all(np.isfinite(points))

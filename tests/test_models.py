@@ -1,0 +1,227 @@
+"""kt.kdtree and kt.models: exact neighbours against brute force, and the inverse model's
+known answers and edge cases (no sample, one sample, goals outside the workspace)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kt import kdtree
+from kt.models import OWN, TRANSFERRED, NearestNeighbourInverse
+from strategies import (
+    assert_knn_matches_brute_force,
+    filled,
+    squared_distances,
+    tree_knn,
+    tree_within,
+)
+
+
+# ----------------------------------------------------------------------------- k-d tree
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_knn_equals_brute_force_on_random_points(dim):
+    rng = np.random.default_rng(dim)
+    points = rng.normal(size=(1500, dim))
+    model = filled(points)
+    queries = np.vstack([rng.normal(size=(40, dim)), 5 * rng.normal(size=(10, dim)), points[:5]])
+    assert_knn_matches_brute_force(model, points, np.ones(len(points)), queries, [1, 3, 12, 40])
+
+
+def test_knn_breaks_ties_by_the_smaller_index_on_duplicates():
+    rng = np.random.default_rng(10)
+    points = rng.integers(0, 3, size=(600, 2)).astype(float)  # 9 distinct points, ~67 copies each
+    model = filled(points)
+    grid = np.array([[a, b] for a in np.arange(-1.0, 3.5, 0.5) for b in np.arange(-1.0, 3.5, 0.5)])
+    assert_knn_matches_brute_force(model, points, np.ones(len(points)), grid, [1, 5, 70, 200])
+
+
+def test_knn_on_identical_points_returns_the_first_inserted():
+    points = np.tile([[0.3, -0.2]], (300, 1))  # a leaf that can never split
+    model = filled(points)
+    idx, d2 = tree_knn(model, np.array([1.0, 1.0]), 7)
+    np.testing.assert_array_equal(idx, np.arange(7))
+    assert np.all(d2 == d2[0])
+
+
+def test_knn_on_sorted_line_input_that_triggers_the_rebuild():
+    t = np.linspace(0.0, 1.0, 3000)
+    points = np.stack([t, 0.5 * t], axis=1)  # sorted along a line: each insert deepens one path
+    model = filled(points)
+    assert model.state_[kdtree.REBUILD_DEPTH] > 48, "the tree was never rebuilt"
+    assert model.state_[kdtree.MAX_DEPTH] < kdtree.STACK_SIZE - 8
+    rng = np.random.default_rng(11)
+    queries = np.vstack([rng.uniform(-0.2, 1.2, size=(40, 2)), points[::500]])
+    assert_knn_matches_brute_force(model, points, np.ones(len(points)), queries, [1, 4, 25])
+
+
+def test_knn_after_retire_sees_only_active_points():
+    rng = np.random.default_rng(12)
+    points = np.vstack([rng.normal(size=(800, 2)), rng.integers(0, 2, size=(200, 2))])
+    model = filled(points)
+    retired = rng.choice(len(points), size=450, replace=False)
+    model.retire(retired)
+    active = np.ones(len(points))
+    active[retired] = 0
+    assert model.n_active == len(points) - 450
+    queries = np.vstack([rng.normal(size=(40, 2)), points[retired[:10]]])
+    assert_knn_matches_brute_force(model, points, active, queries, [1, 3, 20])
+    model.retire(np.arange(len(points)))
+    assert tree_knn(model, np.zeros(2), 3)[0].size == 0
+
+
+def test_knn_stays_exact_while_the_arrays_grow():
+    rng = np.random.default_rng(13)
+    model = NearestNeighbourInverse(k=1, capacity=16)
+    points = np.empty((0, 2))
+    for size in (1, 5, 17, 100, 700):  # batches through partial_fit's reserve/grow path
+        batch = rng.normal(size=(size, 2))
+        model.partial_fit(np.zeros((size, 1)), batch)
+        points = np.vstack([points, batch])
+        assert_knn_matches_brute_force(model, points, np.ones(len(points)),
+                                       rng.normal(size=(10, 2)), [1, 6])
+
+
+def test_within_equals_brute_force():
+    rng = np.random.default_rng(14)
+    points = np.vstack([rng.normal(size=(900, 2)), np.tile([[0.1, 0.1]], (40, 1))])
+    model = filled(points)
+    model.retire(np.arange(0, 900, 7))
+    active = np.ones(len(points), dtype=bool)
+    active[np.arange(0, 900, 7)] = False
+    for query, radius in [(np.zeros(2), 0.3), (np.array([0.1, 0.1]), 0.0), (np.ones(2), 1.5)]:
+        want = np.flatnonzero(active & (squared_distances(points, query) <= radius * radius))
+        np.testing.assert_array_equal(tree_within(model, query, radius), want)
+
+
+# ----------------------------------------------------------------------------- inverse model
+def test_training_positions_return_their_training_commands():
+    rng = np.random.default_rng(20)
+    q, x = rng.uniform(-2.0, 2.0, size=(500, 3)), rng.uniform(-1.0, 1.0, size=(500, 2))
+    for k in (1, 3, 10):
+        model = NearestNeighbourInverse(k=k).fit(q, x)
+        np.testing.assert_array_equal(model.predict(x), q)
+    np.testing.assert_array_equal(NearestNeighbourInverse(k=1, weights="uniform").fit(q, x).predict(x), q)
+
+
+def test_duplicated_training_positions_return_the_mean_command():
+    x = np.array([[0.5, 0.5], [0.5, 0.5], [0.9, 0.1]])
+    q = np.array([[0.0, 1.0], [1.0, 3.0], [7.0, 7.0]])
+    model = NearestNeighbourInverse(k=3).fit(q, x)
+    np.testing.assert_allclose(model.predict([[0.5, 0.5]]), [[0.5, 2.0]])
+
+
+def test_distance_weights_known_answer():
+    """Neighbours at distances 1 and 3 with commands 0 and 4: (0/1 + 4/3) / (1/1 + 1/3) = 1."""
+    model = NearestNeighbourInverse(k=2).fit(np.array([[0.0], [4.0]]), np.array([[1.0, 0.0], [-3.0, 0.0]]))
+    np.testing.assert_allclose(model.predict([[0.0, 0.0]]), [[1.0]])
+    uniform = NearestNeighbourInverse(k=2, weights="uniform").fit(model.samples()[0], model.samples()[1])
+    np.testing.assert_allclose(uniform.predict([[0.0, 0.0]]), [[2.0]])
+
+
+def test_transferred_samples_are_weighted_by_the_transfer_weight():
+    model = NearestNeighbourInverse(k=2, weights="uniform", transfer_weight=3.0)
+    model.partial_fit([[0.0]], [[1.0, 0.0]], group=OWN)
+    model.partial_fit([[1.0]], [[-1.0, 0.0]], group=TRANSFERRED)
+    np.testing.assert_allclose(model.predict([[0.0, 0.0]]), [[0.75]])
+    model.set_transfer_weight(1.0)
+    np.testing.assert_allclose(model.predict([[0.0, 0.0]]), [[0.5]])
+    assert (model.count(OWN), model.count(TRANSFERRED)) == (1, 1)
+
+
+def test_an_empty_model_cannot_predict():
+    model = NearestNeighbourInverse()
+    with pytest.raises(RuntimeError, match="no samples: call partial_fit first"):
+        model.predict([[0.0, 0.0]])
+    model.partial_fit(np.zeros((0, 2)), np.zeros((0, 2)))  # zero rows: still empty
+    assert model.n_stored == 0
+    with pytest.raises(RuntimeError, match="no samples"):
+        model.predict([[0.0, 0.0]])
+
+
+def test_retiring_every_sample_is_the_same_clear_error():
+    model = NearestNeighbourInverse().fit([[0.1, 0.2]], [[0.5, 0.5]])
+    model.retire([0])
+    with pytest.raises(RuntimeError, match="no samples"):
+        model.predict([[0.5, 0.5]])
+
+
+def test_one_sample_answers_every_goal_with_its_command():
+    model = NearestNeighbourInverse(k=3).fit([[0.1, 0.2]], [[0.5, 0.5]])
+    goals = np.array([[0.5, 0.5], [0.0, 0.0], [10.0, -10.0], [-1e6, 3.0]])
+    np.testing.assert_array_equal(model.predict(goals), np.tile([[0.1, 0.2]], (4, 1)))
+
+
+def test_goals_outside_the_workspace_get_the_nearest_commands():
+    rng = np.random.default_rng(21)
+    q, x = rng.uniform(-1.0, 1.0, size=(300, 2)), rng.uniform(-1.0, 1.0, size=(300, 2))
+    model = NearestNeighbourInverse(k=1).fit(q, x)
+    goals = np.array([[50.0, 0.0], [0.0, -1e3], [1e9, 1e9]])
+    prediction = model.predict(goals)
+    nearest = [np.argmin(((x - g) ** 2).sum(axis=1)) for g in goals]
+    np.testing.assert_array_equal(prediction, q[nearest])
+
+
+def test_more_neighbours_than_samples_uses_them_all():
+    model = NearestNeighbourInverse(k=10, weights="uniform").fit([[1.0], [3.0]], [[0.0, 0.0], [1.0, 0.0]])
+    np.testing.assert_allclose(model.predict([[0.2, 0.0]]), [[2.0]])
+
+
+def test_samples_come_back_in_insertion_order_and_fit_forgets():
+    model = NearestNeighbourInverse()
+    q0, x0, g0 = model.samples()
+    assert q0.shape[0] == x0.shape[0] == g0.shape[0] == 0
+    model.partial_fit([[1.0, 2.0]], [[0.1, 0.2]]).partial_fit([[3.0, 4.0]], [[0.3, 0.4]], group=TRANSFERRED)
+    q, x, group = model.samples()
+    np.testing.assert_array_equal(q, [[1.0, 2.0], [3.0, 4.0]])
+    np.testing.assert_array_equal(group, [OWN, TRANSFERRED])
+    model.retire([0])
+    np.testing.assert_array_equal(model.samples()[0], [[3.0, 4.0]])
+    assert model.samples(active_only=False)[0].shape == (2, 2)
+    model.fit([[5.0, 6.0]], [[0.5, 0.6]])
+    assert model.n_stored == 1
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"k": 0}, "k must be an integer >= 1"),
+    ({"k": 2.5}, "k must be an integer >= 1"),
+    ({"weights": "gaussian"}, "weights must be one of"),
+    ({"transfer_weight": 0.0}, "transfer_weight must be > 0"),
+])
+def test_bad_hyperparameters_are_one_clear_error(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        NearestNeighbourInverse(**kwargs)
+
+
+def test_bad_training_data_and_goals_are_clear_errors():
+    model = NearestNeighbourInverse()
+    with pytest.raises(ValueError, match="same rows"):
+        model.partial_fit(np.zeros((3, 2)), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        model.partial_fit([[0.0, np.nan]], [[0.0, 0.0]])
+    with pytest.raises(ValueError, match="finite"):
+        model.partial_fit([[0.0, 0.0]], [[np.inf, 0.0]])
+    model.partial_fit([[0.0, 0.0]], [[0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"expected q \(n, 2\) and x \(n, 2\)"):
+        model.partial_fit([[0.0, 0.0, 0.0]], [[0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"goals must have shape \(n, 2\)"):
+        model.predict(np.zeros(2))
+    assert model.predict(np.zeros((0, 2))).shape == (0, 2)
+
+
+def test_nan_goal_is_a_clear_error():
+    model = NearestNeighbourInverse().fit([[0.1, 0.2], [0.3, 0.4]], [[0.5, 0.5], [0.6, 0.5]])
+    with pytest.raises(ValueError, match="finite"):
+        model.predict([[np.nan, 0.0]])
+
+
+def test_infinite_goal_is_a_clear_error():
+    model = NearestNeighbourInverse().fit([[0.1, 0.2], [0.3, 0.4]], [[0.5, 0.5], [0.6, 0.5]])
+    with pytest.raises(ValueError, match="finite"):
+        model.predict([[np.inf, 0.0]])
+
+
+def test_a_very_far_finite_goal_still_gets_a_command():
+    model = NearestNeighbourInverse(k=2).fit([[0.1, 0.2], [0.3, 0.4]], [[0.5, 0.5], [0.6, 0.5]])
+    prediction = model.predict([[1e200, 0.0]])
+    assert np.all(np.isfinite(prediction))
+    assert np.all((prediction >= [0.1, 0.2]) & (prediction <= [0.3, 0.4]))

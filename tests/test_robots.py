@@ -1,0 +1,147 @@
+"""kt.robots: forward kinematics against the closed form, and PlanarArm's validation."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from kt.robots import PlanarArm, RobotPair, load_pair, planar_forward_one
+
+HALF_PI = math.pi / 2
+TWO_LINK_LIMITS = [[-HALF_PI, 0.0], [0.4, 2.9]]
+
+
+def two_link_closed_form(q, l1, l2):
+    """x = l1 cos q1 + l2 cos(q1 + q2), y = l1 sin q1 + l2 sin(q1 + q2)."""
+    q1, q2 = q[:, 0], q[:, 1]
+    return np.stack([l1 * np.cos(q1) + l2 * np.cos(q1 + q2),
+                     l1 * np.sin(q1) + l2 * np.sin(q1 + q2)], axis=1)
+
+
+def three_link_closed_form(q, l1, l2, l3):
+    q1, q12, q123 = q[:, 0], q[:, 0] + q[:, 1], q.sum(axis=1)
+    return np.stack([l1 * np.cos(q1) + l2 * np.cos(q12) + l3 * np.cos(q123),
+                     l1 * np.sin(q1) + l2 * np.sin(q12) + l3 * np.sin(q123)], axis=1)
+
+
+# ----------------------------------------------------------------------------- known answers
+def test_two_link_forward_is_the_closed_form():
+    arm = PlanarArm([0.7, 0.4], TWO_LINK_LIMITS)
+    q = np.random.default_rng(0).uniform(-math.pi, math.pi, size=(200, 2))
+    np.testing.assert_allclose(arm.forward(q), two_link_closed_form(q, 0.7, 0.4), atol=1e-14)
+
+
+def test_three_link_forward_is_the_closed_form():
+    arm = PlanarArm([0.5, 0.25, 0.5], [[-HALF_PI, HALF_PI], [0.0, HALF_PI], [-HALF_PI, HALF_PI]])
+    q = np.random.default_rng(1).uniform(-math.pi, math.pi, size=(200, 3))
+    np.testing.assert_allclose(arm.forward(q), three_link_closed_form(q, 0.5, 0.25, 0.5),
+                               atol=1e-14)
+
+
+@pytest.mark.parametrize("lengths", [[1.3], [0.7, 0.4], [0.5, 0.25, 0.5], [0.1, 0.2, 0.3, 0.4]])
+def test_zero_pose_points_along_x_at_full_reach(lengths):
+    arm = PlanarArm(lengths, [[-1.0, 1.0]] * len(lengths))
+    np.testing.assert_allclose(arm.forward(np.zeros((1, len(lengths)))), [[sum(lengths), 0.0]],
+                               atol=1e-15)
+    assert arm.reach == pytest.approx(sum(lengths))
+
+
+@pytest.mark.parametrize("q, expected", [
+    ((HALF_PI, 0.0), (0.0, 1.1)),      # arm straight up
+    ((0.0, math.pi), (0.3, 0.0)),      # folded back: l1 - l2
+    ((0.0, HALF_PI), (0.7, 0.4)),      # elbow at a right angle
+    ((-HALF_PI, HALF_PI), (0.4, -0.7)),
+])
+def test_two_link_named_poses(q, expected):
+    arm = PlanarArm([0.7, 0.4], [[-math.pi, math.pi]] * 2)
+    np.testing.assert_allclose(arm.forward(np.array([q])), [expected], atol=1e-15)
+
+
+def test_compiled_single_step_kinematics_match_the_vectorised_ones():
+    arm = PlanarArm([0.4, 0.3, 0.3], [[-HALF_PI, HALF_PI]] * 3)
+    q = np.random.default_rng(2).uniform(-math.pi, math.pi, size=(50, 3))
+    out = np.empty(2)
+    for row, expected in zip(q, arm.forward(q)):
+        planar_forward_one(row, arm.lengths_array, out)
+        np.testing.assert_allclose(out, expected, atol=1e-14)
+
+
+# ----------------------------------------------------------------------------- shapes
+def test_forward_is_arrays_in_arrays_out():
+    arm = PlanarArm([0.7, 0.4], TWO_LINK_LIMITS)
+    assert arm.forward(np.zeros((1, 2))).shape == (1, 2)
+    assert arm.forward(np.zeros((0, 2))).shape == (0, 2)
+    assert arm.forward([[0, 0], [1, 1]]).dtype == np.float64
+
+
+@pytest.mark.parametrize("q", [np.zeros(2), np.zeros((3, 3)), np.zeros((2, 1)), np.zeros((1, 2, 1))])
+def test_forward_rejects_wrong_shapes(q):
+    with pytest.raises(ValueError, match=r"q must have shape \(n, 2\)"):
+        PlanarArm([0.7, 0.4], TWO_LINK_LIMITS).forward(q)
+
+
+# ----------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("lengths, limits, message", [
+    ([], [], "at least one link"),
+    ([0.7, -0.4], TWO_LINK_LIMITS, "positive"),
+    ([0.7, 0.0], TWO_LINK_LIMITS, "positive"),
+    ([0.7, float("nan")], TWO_LINK_LIMITS, "positive"),
+    ([0.7, float("inf")], TWO_LINK_LIMITS, "positive"),
+    ([0.7], TWO_LINK_LIMITS, r"one \[lower, upper\] pair per link"),
+    ([0.7, 0.4], [[0.0, 1.0]], r"one \[lower, upper\] pair per link"),
+    ([0.7, 0.4], [[0.0, -1.0], [0.4, 2.9]], "lower < upper"),
+    ([0.7, 0.4], [[1.0, 1.0], [0.4, 2.9]], "lower < upper"),
+    ([0.7, 0.4], [[-math.inf, 0.0], [0.4, 2.9]], "lower < upper"),
+])
+def test_planar_arm_rejects_bad_parameters(lengths, limits, message):
+    with pytest.raises(ValueError, match=message):
+        PlanarArm(lengths, limits)
+
+
+def test_planar_arm_is_frozen_hashable_data():
+    a = PlanarArm([0.7, 0.4], TWO_LINK_LIMITS)
+    b = PlanarArm(np.array([0.7, 0.4]), np.array(TWO_LINK_LIMITS))
+    assert a == b and hash(a) == hash(b)  # evaluation caches test points per arm
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.lengths = (1.0, 1.0)
+    assert a.n_joints == 2 and a.n_sensory == 2
+    np.testing.assert_array_equal(a.limits_array, TWO_LINK_LIMITS)
+
+
+def test_sampling_clipping_and_grids_respect_the_limits():
+    arm = PlanarArm([0.7, 0.4], TWO_LINK_LIMITS)
+    limits = np.array(TWO_LINK_LIMITS)
+    q = arm.sample_joints(1000, np.random.default_rng(3))
+    assert q.shape == (1000, 2)
+    assert np.all(q >= limits[:, 0]) and np.all(q <= limits[:, 1])
+    np.testing.assert_array_equal(q, arm.sample_joints(1000, np.random.default_rng(3)))
+    clipped = arm.clip(np.array([[-10.0, 10.0], [-0.5, 1.0]]))
+    np.testing.assert_array_equal(clipped, [[-HALF_PI, 2.9], [-0.5, 1.0]])
+    grid = arm.joint_grid(5)
+    assert grid.shape == (25, 2)
+    np.testing.assert_array_equal(grid.min(axis=0), limits[:, 0])
+    np.testing.assert_array_equal(grid.max(axis=0), limits[:, 1])
+
+
+# ----------------------------------------------------------------------------- robot pairs
+def test_the_paper_robot_pairs():
+    two = load_pair("two_link")
+    assert two.source.lengths == (0.5, 0.5) and two.target.lengths == (0.7, 0.4)
+    assert two.source.joint_limits == two.target.joint_limits
+    three = load_pair("three_link")
+    assert three.source.lengths == (0.4, 0.3, 0.3) and three.target.lengths == (0.5, 0.25, 0.5)
+
+
+def test_unknown_robot_pair_lists_the_valid_ones():
+    with pytest.raises(ValueError, match="unknown robot 'nope'; valid robots: .*three_link, two_link"):
+        load_pair("nope")
+
+
+def test_robot_pair_needs_matching_joint_counts():
+    two = PlanarArm([0.7, 0.4], TWO_LINK_LIMITS)
+    three = PlanarArm([0.5, 0.25, 0.5], [[-1.0, 1.0]] * 3)
+    with pytest.raises(ValueError, match="source has 3 joints, target has 2"):
+        RobotPair("mixed", three, two)
