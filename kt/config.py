@@ -21,6 +21,7 @@ SOURCE_DATA = ("uniform", "babbling", "correspondence")
 WEIGHTS = ("distance", "uniform")
 GOAL_REGIONS = ("box", "workspace")
 FILTERS = ("none", "density")
+INVERSE_MODELS = ("knn", "mlp")
 
 
 class ConfigError(ValueError):
@@ -130,6 +131,8 @@ class TransferConfig:
     forget_radius: Optional[float] = None
     filter: str = "none"
     filter_quantile: float = 0.05
+    inverse_model: str = "knn"
+    mlp_epochs: int = 5
 
     def validate(self) -> None:
         _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
@@ -156,6 +159,9 @@ class TransferConfig:
         _check(self.filter in FILTERS, "transfer.filter", self.filter, f"valid: {', '.join(FILTERS)}")
         _check(self.filter == "none" or self.method == "lpa", "transfer.filter", self.filter,
                "the density filter needs transfer=lpa (it uses LPA's mixture model)")
+        _check(self.inverse_model in INVERSE_MODELS, "transfer.inverse_model", self.inverse_model,
+               f"valid: {', '.join(INVERSE_MODELS)}")
+        _integer("transfer.mlp_epochs", self.mlp_epochs, 1, "it must be an integer >= 1")
         _check(0 <= self.filter_quantile < 1, "transfer.filter_quantile", self.filter_quantile,
                "it must be a fraction in [0, 1)")
 
@@ -242,6 +248,8 @@ class Settings:
             label += f" tau={t.weight_decay:g}"
         if t.forget_radius is not None:
             label += f" forget={t.forget_radius:g}"
+        if t.inverse_model != "knn":
+            label += f" {t.inverse_model}"
         return label
 
     def config_hash(self) -> str:

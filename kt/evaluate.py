@@ -136,11 +136,15 @@ class Evaluator:
         self.best_i = np.full((n, model.k), -1, dtype=np.int64)
         self.found = np.zeros(n, dtype=np.int64)
         self.seen = 0
+        self.parametric = None  # set when a parametric model takes over prediction
         limits = arm.limits_array
         self.lower, self.upper = limits[:, 0].copy(), limits[:, 1].copy()
 
     def errors(self) -> np.ndarray:
         model = self.model
+        if self.parametric is not None:
+            q = np.clip(self.parametric.predict(self.points), self.lower, self.upper)
+            return np.linalg.norm(self.arm.forward(q) - self.points, axis=1)
         if model.n_active == 0:
             home = self.arm.limits_array.mean(axis=1, keepdims=True).T
             return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)

@@ -23,7 +23,7 @@ import numpy as np
 from kt.config import Settings
 from kt.evaluate import Evaluator, evaluation_points, reaching_rate
 from kt.explore import Forgetting, GoalBabbling
-from kt.models import TRANSFERRED, NearestNeighbourInverse
+from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse
 from kt.robots import RobotPair
 from kt.transfer import make_map, transfer_accuracy
 
@@ -111,6 +111,12 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
                                     limits[:, 1], cfg.forget_radius)
         decay = cfg.weight_decay * settings.explorer.rate if cfg.weight_decay is not None else 0.0
         explorer.after_transfer(decay, forgetting)
+        if cfg.inverse_model == "mlp":
+            # Warm start on everything the robot holds now; online updates then see own data only.
+            mlp = MLPInverse(target.joint_limits, target.reach,
+                             random_state=int(rng.integers(2**31 - 1)))
+            q_all, x_all, _ = model.samples()
+            explorer.parametric = mlp.partial_fit(q_all, x_all, epochs=cfg.mlp_epochs, rng=rng)
     return TransferOutcome(
         n_source=len(q_s), n_kept=int(keep.sum()),
         accuracy=transfer_accuracy(target.forward(q_hat), x_hat, settings.evaluation.tolerance),
@@ -162,6 +168,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
         if pending_transfer and settings.schedule.transfer_at <= when:
             explore_until(settings.schedule.transfer_at)
             outcome = transfer(pair, model, settings, transfer_rng, explorer)
+            evaluator.parametric = explorer.parametric
             pending_transfer = False
         explore_until(when)
         rows.append(_row(settings, when, evaluator.errors(), model, outcome))

@@ -170,6 +170,8 @@ class GoalBabbling:
     since_transfer: int = -1  # steps since the transfer; -1 before it
     weight_decay_steps: float = 0.0
     forgetting: Forgetting = _NO_FORGETTING
+    parametric: object = None  # an MLPInverse that takes over prediction after the transfer
+    window: int = 256  # own samples (the newest) each online update of ``parametric`` uses
 
     def after_transfer(self, weight_decay_steps: float = 0.0, forgetting: Forgetting | None = None) -> None:
         """Start the transferred samples' weight decay and/or forgetting from this step on."""
@@ -202,6 +204,9 @@ class GoalBabbling:
             self.n_own += babble
         remaining = n_steps - babble
         sigma = self.noise * (upper - lower)
+        if self.parametric is not None:
+            self._explore_parametric(remaining, lower, upper, sigma)
+            return
         lengths = self.arm.lengths_array
         model = self.model
         while remaining > 0:
@@ -218,3 +223,18 @@ class GoalBabbling:
                 f.split, f.index, f.radius)
             self.n_own += steps
             remaining -= steps
+
+    def _explore_parametric(self, n_steps, lower, upper, sigma, batch: int = 64) -> None:
+        """Goal babbling with a parametric model: predict a batch of goals, execute, then update
+        the model on the newest ``window`` own samples (the transferred data is never replayed)."""
+        while n_steps > 0:
+            steps = min(n_steps, batch)
+            goals = self.region.goals(self.goal_stream.take(steps))
+            q = np.clip(self.parametric.predict(goals) + self.noise_stream.take(steps) * sigma, lower, upper)
+            self.model.partial_fit(q, self.arm.forward(q), group=OWN)
+            self.n_own += steps
+            n_steps -= steps
+            n = self.model.n_stored
+            recent = slice(max(0, n - self.window), n)
+            own = self.model.group_[recent] == OWN
+            self.parametric.partial_fit(self.model.q_[recent][own], self.model.coords_[recent][own])

@@ -215,3 +215,43 @@ def _grown(array: np.ndarray, rows: int, fill=0) -> np.ndarray:
     grown = np.full((rows,) + array.shape[1:], fill, dtype=array.dtype)
     grown[: array.shape[0]] = array
     return grown
+
+
+class MLPInverse:
+    """A parametric inverse model: a small neural network x -> q, updated online.
+
+    The paper's suggested future work: parameters warm-started by the transferred data and then
+    updated by the robot's own samples only, so inaccurate transferred data is gradually
+    forgotten. Inputs are scaled by the arm's reach, outputs to [0, 1] per joint range;
+    scikit-learn's ``MLPRegressor`` with ``partial_fit`` does the learning.
+    """
+
+    def __init__(self, joint_limits, reach: float, hidden=(64, 64), learning_rate=1e-3,
+                 random_state: int = 0):
+        from sklearn.neural_network import MLPRegressor
+
+        limits = np.asarray(joint_limits, dtype=float)
+        self.lower, self.span, self.reach = limits[:, 0], limits[:, 1] - limits[:, 0], float(reach)
+        self.network = MLPRegressor(hidden_layer_sizes=tuple(hidden), activation="tanh",
+                                    learning_rate_init=learning_rate, random_state=random_state)
+        self._fitted = False
+
+    def partial_fit(self, q, x, epochs: int = 1, batch: int = 128, rng=None):
+        """``epochs`` passes of mini-batch updates on ``q`` (n, d), ``x`` (n, m)."""
+        q, x = np.asarray(q, dtype=float), np.asarray(x, dtype=float)
+        targets, inputs = (q - self.lower) / self.span, x / self.reach
+        order = np.arange(len(q))
+        for _ in range(epochs):
+            if rng is not None:
+                order = rng.permutation(len(q))
+            for start in range(0, len(q), batch):
+                pick = order[start:start + batch]
+                self.network.partial_fit(inputs[pick], targets[pick])
+        self._fitted = True
+        return self
+
+    def predict(self, x) -> np.ndarray:
+        if not self._fitted:
+            raise RuntimeError("MLPInverse has not been trained: call partial_fit first")
+        out = self.network.predict(np.asarray(x, dtype=float) / self.reach)
+        return self.lower + np.asarray(out).reshape(len(x), -1) * self.span

@@ -11,6 +11,10 @@
 #   tau=T      ... and that weight decays as exp(-t/T), t seconds since the transfer.
 #   forget=R   a transferred sample is retired once one of the target's own commands lands within R
 #              (fraction of each joint's range) of its command: own experience replaces it.
+#   mlp        from the transfer on, a parametric inverse model (a 64x64 tanh MLP) warm-started on
+#              all data (own and transferred) and updated online on own samples only. Not in the
+#              default sweep (about 6 s a run, and it reaches under 1 % of the test points):
+#              kt-run -m experiment=negative_transfer condition=mlp 'seed=range(10)'
 defaults:
   - override /robot: three_link
   - override /schedule: three_link
@@ -29,6 +33,7 @@ conditions:
   decay600: {transfer: {method: lpa, weight: 1.0, weight_decay: 600}, schedule: {transfer_at: 900}}
   forget0.05: {transfer: {method: lpa, forget_radius: 0.05}, schedule: {transfer_at: 900}}
   density0_forget0.05: {transfer: {method: lpa, filter: density, filter_quantile: 0.0, forget_radius: 0.05}, schedule: {transfer_at: 900}}
+  mlp: {transfer: {method: lpa, inverse_model: mlp}, schedule: {transfer_at: 900}}
 hydra:
   sweeper:
     params:
