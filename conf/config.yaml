@@ -25,6 +25,10 @@ evaluation:
   tolerance: 0.01
 
 hydra:
+  # Sweep progress lines ("sweep: 12/40 jobs done, 35 s elapsed, ~82 s left") under every launcher.
+  callbacks:
+    sweep_progress:
+      _target_: kt.sweep.SweepProgress
   job:
     name: kt-run
     chdir: false

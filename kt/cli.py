@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import hydra
@@ -23,20 +25,51 @@ log = logging.getLogger("kt")
 register_schemas()
 
 
+def _skip_sweep_precheck() -> None:
+    """Let every sweep job validate its own overrides instead of composing all of them up front.
+
+    Hydra's BasicSweeper composes each job's config once in the launching process only to check
+    its overrides, and the launcher composes it again to run the job (in the workers, under
+    joblib). Composition costs about 0.35 s per job here: for the 310 jobs of ``make reproduce``
+    that serial check took longer than the experiments. An illegal override still fails its job
+    with Hydra's own message, and the sweep exits non-zero.
+    """
+    from hydra.plugins.sweeper import Sweeper  # the base class: plugin discovery re-imports BasicSweeper
+
+    Sweeper.validate_batch_is_legal = lambda self, batch: None
+
+
+_skip_sweep_precheck()
+# conf/hydra/launcher/*.yaml shadow the launcher plugins' configs of the same names on purpose
+# (they repeat every key, see conf/hydra/launcher/joblib.yaml); Hydra 1.3 warns about that.
+warnings.filterwarnings("ignore", message=r"\s*'hydra/launcher/\w+' is validated against ConfigStore schema")
+
+
 class OutputExists(RuntimeError):
     """The job directory holds results of a different configuration."""
 
 
-def _fail(message: str, code: int = 2):
-    if os.environ.get("HYDRA_FULL_ERROR") == "1":
-        raise ConfigError(message)
+def _in_sweep() -> bool:
+    return HydraConfig.initialized() and HydraConfig.get().mode.name == "MULTIRUN"
+
+
+def _in_worker() -> bool:
+    """True in a job of a parallel launcher (joblib, submitit, ray): no progress bars there."""
+    return _in_sweep() and not str(HydraConfig.get().launcher._target_).endswith(".BasicLauncher")
+
+
+def _fail(message: str, code: int = 2, error: type = ConfigError):
+    # In a sweep, raise: Hydra marks this job failed, runs the others and exits non-zero at the
+    # end (a SystemExit would stop the whole sweep at this job).
+    if os.environ.get("HYDRA_FULL_ERROR") == "1" or _in_sweep():
+        raise error(message)
     print(f"kt-run: error: {message}", file=sys.stderr)
     raise SystemExit(code)
 
 
 def _progress_bar(total_seconds: float):
     """A tqdm bar over exploration seconds when stderr is a terminal; None otherwise."""
-    if not sys.stderr.isatty() or os.environ.get("KT_NO_PROGRESS"):
+    if not sys.stderr.isatty() or os.environ.get("KT_NO_PROGRESS") or _in_worker():
         return None, None
     from tqdm import tqdm
 
@@ -48,6 +81,42 @@ def _progress_bar(total_seconds: float):
     return bar, update
 
 
+def _interrupted_write_of(settings, results: Path) -> bool:
+    """Is this results.csv without results.json kt's own complete write of this very job, killed
+    between the two renames? Then running again rewrites the same bytes; anything else is kept."""
+    from kt.results import ResultsError, read_results
+
+    try:
+        frame = read_results(results)
+    except ResultsError:
+        return False
+    return (len(frame) == len(settings.schedule.evaluation_times())
+            and set(frame["label"]) == {settings.run_label} and set(frame["seed"]) == {settings.seed})
+
+
+def _file_state(path: Path):
+    """(size, mtime) of a file, None if absent: tells whether someone wrote it meanwhile."""
+    try:
+        stat = path.stat()
+    except FileNotFoundError:
+        return None
+    return stat.st_size, stat.st_mtime_ns
+
+
+def _discard_unused_run_dir(output_dir: Path) -> None:
+    """Remove what Hydra wrote into a run directory for a run that never started (a bad value)."""
+    if (output_dir / RESULTS_NAME).exists():
+        return
+    shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
+    log_file = output_dir / f"{HydraConfig.get().job.name}.log"
+    if log_file.is_file():
+        log_file.unlink()
+    try:
+        output_dir.rmdir()  # only if nothing else is there
+    except OSError:
+        pass
+
+
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     """Validate, run and write one job; return the results path (None if it was already done)."""
     from kt.experiment import run
@@ -55,15 +124,27 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     try:
         settings = settings_from_config(cfg)
     except ConfigError as error:
+        if not _in_sweep():
+            _discard_unused_run_dir(output_dir)
         _fail(str(error))
     config_hash = settings.config_hash()
     results = output_dir / RESULTS_NAME
     if results.exists():
-        if completed_config_hash(output_dir) == config_hash:
+        recorded = completed_config_hash(output_dir)
+        if recorded == config_hash:
             log.info("already complete, skipped: %s", results)
             return None
-        _fail(f"{results} already holds results of a different configuration; refusing to "
-              "overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)")
+        if recorded is None and _interrupted_write_of(settings, results):
+            log.warning("%s has no readable results.json (an interrupted write); running again", results)
+        elif recorded is None:
+            _fail(f"{results} was not written by kt-run for this configuration (it has no "
+                  "results.json); refusing to overwrite it (choose another hydra.run.dir / "
+                  "hydra.sweep.dir, or move it)", error=OutputExists)
+        else:
+            _fail(f"{results} already holds results of a different configuration; refusing to "
+                  "overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
+                  error=OutputExists)
+    state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)
     started = time.perf_counter()
     try:
@@ -72,6 +153,9 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - started
+    if _file_state(results) != state_before:
+        _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
+              "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3)})
     last = rows[-1]
@@ -88,8 +172,64 @@ def _hydra_entry(cfg: DictConfig) -> None:
         print(f"results: {path or output_dir / RESULTS_NAME}")
 
 
+CONFIG_GROUPS = ("robot", "explorer", "transfer", "schedule", "experiment")
+
+
+def _check_overrides(args: list[str]) -> str | None:
+    """The first override of ``args`` Hydra would reject, as one sentence; None if none is found.
+
+    Hydra reports a wrong type (``transfer.threshold=abc``) or an unknown option
+    (``robot=nope``) as a multi-line dump before any job runs. This checks the ``key=value``
+    overrides against the schema and the packaged groups first; what it cannot judge (range
+    sweeps, ``+``/``~`` overrides, ``hydra.*``, extra config folders) is left to Hydra.
+    """
+    from importlib import resources
+
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+    from omegaconf.errors import ConfigKeyError, ValidationError
+
+    from kt.config import Settings
+
+    if any(a.startswith(("--config-dir", "-cd", "--config-path", "-cp")) or "hydra.searchpath" in a
+           for a in args):
+        return None  # user config folders can add options this cannot see
+    try:
+        overrides = OverridesParser.create().parse_overrides([a for a in args if "=" in a and not a.startswith("-")])
+    except Exception:
+        return None  # a syntax error: Hydra explains those well
+    schema = OmegaConf.structured(Settings)
+    for override in overrides:
+        key = override.key_or_group
+        if override.package is not None or override.type.name != "CHANGE" or key.startswith("hydra"):
+            continue
+        if override.is_choice_sweep():
+            values = list(override.sweep_iterator())
+        elif override.is_sweep_override():
+            continue
+        else:
+            values = [override.value()]
+        for value in values:
+            if key in CONFIG_GROUPS:
+                folder = resources.files("kt.conf") / key
+                options = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+                if value is not None and value not in options:
+                    return f"{key}={value!r} is not allowed: valid {key} configs: {', '.join(options)}"
+                continue
+            try:
+                OmegaConf.update(schema.copy(), key, value, merge=True)
+            except ValidationError as error:
+                return f"{key}={value!r} is not allowed: {str(error).splitlines()[0]}"
+            except ConfigKeyError:
+                continue  # not a schema key (conditions.*): Hydra decides
+    return None
+
+
 def run_main() -> None:
     """``kt-run``."""
+    message = _check_overrides(sys.argv[1:])
+    if message:
+        _fail(message)
     _hydra_entry()
 
 

@@ -67,9 +67,16 @@ def _format(value) -> str:
     return str(value)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write_text(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; results are for sharing
         with os.fdopen(fd, "w", newline="") as handle:
             handle.write(text)
             handle.flush()
@@ -98,20 +105,6 @@ def write_results(directory, rows, config_hash: str = "", meta: dict | None = No
     record = {"config_hash": config_hash, "rows": len(rows), **(meta or {})}
     _atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
     return path
-
-
-def set_aside(path) -> Path:
-    """Rename ``path`` to the first free ``NAME.orphaned-N.csv`` beside it; return the new path."""
-    path = Path(path)
-    for n in range(1, 10_000):
-        aside = path.with_name(f"{path.stem}.orphaned-{n}{path.suffix}")
-        try:
-            os.link(path, aside)  # fails if taken: never replaces another set-aside file
-        except FileExistsError:
-            continue
-        os.unlink(path)
-        return aside
-    raise ResultsError(f"{path}: too many set-aside results files beside it")
 
 
 def completed_config_hash(directory) -> str | None:

@@ -1,0 +1,338 @@
+"""kt-run as a user runs it (a subprocess, from another directory): every bad input ends in one
+clear line, a non-zero exit, no traceback and no results; the same seed gives byte-identical
+results.csv; and no run overwrites another run's results.
+
+The subprocesses of each group run concurrently (module fixtures), so the whole file costs about
+as much wall time as a handful of sequential kt-run calls.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from kt.results import META_NAME, RESULTS_NAME, write_results
+
+SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
+WORKERS = max(2, (os.cpu_count() or 2) + 1)
+FOREIGN = b"label,seed\nsomeone else's,7\n"  # a results.csv kt-run did not write
+
+
+@dataclass(frozen=True)
+class Bad:
+    """A mistyped or impossible input and what its one line must name."""
+
+    override: tuple
+    key: str           # the config key the line names
+    value: str         # the offending value as it appears in the line
+    allowed: str       # regex: what the line says is allowed
+    valid: tuple = ()  # names that must be listed (unknown config names)
+    lenient: tuple = ()  # (key, value) the current message names, when it differs from the ideal
+    xfail: str = ""    # why the strict one-line check fails today
+
+    @property
+    def id(self):
+        return " ".join(self.override)
+
+
+HYDRA_DUMP = ("Hydra prints a multi-line OmegaConf dump (and 'Config search path' / "
+              "HYDRA_FULL_ERROR lines) before kt's validation runs")
+BAD = [
+    Bad(("schedule.duration=-5",), "schedule.duration", "-5", "positive"),
+    Bad(("schedule.eval_every=0",), "schedule.eval_every", "0", "positive"),
+    Bad(("schedule.transfer_at=2000",), "schedule.transfer_at", "2000", r"inside the run.*1000"),
+    Bad(("schedule.transfer_at=0",), "schedule.transfer_at", "0", "inside the run"),
+    Bad(("transfer.threshold=-1",), "transfer.threshold", "-1", "positive"),
+    Bad(("transfer.threshold=abc",), "transfer.threshold", "abc", "(?i)number|float"),
+    Bad(("seed=abc",), "seed", "abc", "(?i)integer"),
+    Bad(("explorer.k=0",), "explorer.k", "0", ">= 1"),
+    Bad(("explorer.noise=-0.1",), "explorer.noise", "-0.1", ">= 0"),
+    Bad(("robot.target.lengths=[0.7,-0.4]",), "robot.target.lengths", "-0.4", "positive"),
+    Bad(("robot.target.joint_limits=[[0,-1],[0.4,2.9]]",), "robot.target.joint_limits", "-1",
+        "lower < upper"),
+    Bad(("robot.target.lengths=[0.7]",), "robot.target.lengths", "[0.7]", "joint|link",
+        lenient=("robot.target.joint_limits", "1 link")),
+    Bad(("robot=nonexistent",), "robot", "nonexistent", "valid", ("three_link", "two_link")),
+    Bad(("transfer=nonexistent",), "transfer", "nonexistent", "valid", ("lpa", "none", "pa")),
+    Bad(("experiment=nonexistent",), "experiment", "nonexistent", "valid",
+        ("fig3a", "fig3b", "fig4", "fig5")),
+    Bad(("explorer=nonexistent",), "explorer", "nonexistent", "valid", ("goal_babbling",)),
+    Bad(("seed=-1",), "seed", "-1", ">= 0"),
+    Bad(("explorer.goal_region=sphere",), "explorer.goal_region", "sphere", "valid",
+        ("box", "workspace")),
+    Bad(("transfer.c_min=0",), "transfer.c_min", "0", "positive"),
+    Bad(("condition=unknown",), "condition", "unknown", "valid conditions"),
+    Bad(("experiment=fig3a", "condition=unknown"), "condition", "unknown", "valid conditions",
+        ("scratch", "pa@60", "pa@240")),
+]
+
+
+# One class of each: a kt range check, Hydra's type check, Hydra's unknown group option, and a
+# preset's condition. These run as real kt-run subprocesses; the full table goes through DRIVER.
+ONE_OF_EACH_CLASS = ("schedule.transfer_at=2000", "transfer.threshold=abc", "robot=nonexistent",
+                     "experiment=fig3a condition=unknown")
+
+# kt-run's entry point called once per case in ONE Python process: the same code and the same
+# output as the console script (the test below compares them), without paying the imports
+# (hydra, numba, scikit-learn, pandas: about 1-2 s of CPU) once per case.
+DRIVER = r"""
+import contextlib, io, json, os, sys, traceback
+from hydra.core.global_hydra import GlobalHydra
+import kt.cli
+results = []
+for case in json.loads(sys.stdin.read()):
+    os.chdir(case["cwd"])
+    GlobalHydra.instance().clear()
+    sys.argv = ["kt-run", *case["args"]]
+    stdout, stderr, code = io.StringIO(), io.StringIO(), 0
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            kt.cli.run_main()
+        except SystemExit as exit:
+            code = exit.code if isinstance(exit.code, int) else 1
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+    results.append({"returncode": code, "stdout": stdout.getvalue(), "stderr": stderr.getvalue()})
+print(json.dumps(results))
+"""
+
+
+def run_driver(cases):
+    """``cases``: [(cwd, args)] -> [SimpleNamespace(returncode, stdout, stderr)], in order."""
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    env["KT_NO_PROGRESS"] = "1"
+    payload = json.dumps([{"cwd": str(cwd), "args": [*args, f"hydra.run.dir={cwd / 'run'}"]}
+                          for cwd, args in cases])
+    done = subprocess.run([sys.executable, "-c", DRIVER], input=payload, capture_output=True,
+                          text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return [SimpleNamespace(**r) for r in json.loads(done.stdout.splitlines()[-1])]
+
+
+def output_lines(result):
+    return [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
+
+
+def run_concurrently(kt_run, jobs):
+    """``jobs``: {name: (cwd, overrides, env)} -> {name: CompletedProcess}."""
+    with ThreadPoolExecutor(WORKERS) as pool:
+        futures = {name: pool.submit(kt_run, cwd, *overrides, env=env)
+                   for name, (cwd, overrides, env) in jobs.items()}
+        return {name: future.result() for name, future in futures.items()}
+
+
+def assert_failed_cleanly(cwd, result):
+    text = result.stdout + result.stderr
+    assert result.returncode != 0, text
+    assert "Traceback" not in text
+    assert not list(cwd.rglob(RESULTS_NAME)) and not list(cwd.rglob(META_NAME))
+    assert {p.name for p in cwd.iterdir()} <= {"run"}, "kt-run wrote outside hydra.run.dir"
+
+
+# ----------------------------------------------------------------------------- bad input
+@pytest.fixture(scope="module")
+def bad_runs(tmp_path_factory):
+    """Every BAD case through kt-run's entry point: {id: (cwd, result)}."""
+    cases = [(tmp_path_factory.mktemp("bad"), bad.override) for bad in BAD]
+    results = run_driver(cases)
+    return {bad.id: (cwd, result) for bad, (cwd, _), result in zip(BAD, cases, results)}
+
+
+@pytest.fixture(scope="module")
+def real_bad_runs(kt_run, tmp_path_factory):
+    """One case of each class, and HYDRA_FULL_ERROR=1, through the installed console script."""
+    jobs = {name: (tmp_path_factory.mktemp("real"), tuple(name.split()), None)
+            for name in ONE_OF_EACH_CLASS}
+    jobs["full error"] = (tmp_path_factory.mktemp("full"), ("schedule.duration=-5",),
+                          {"HYDRA_FULL_ERROR": "1"})
+    results = run_concurrently(kt_run, jobs)
+    return {name: (jobs[name][0], result) for name, result in results.items()}
+
+
+@pytest.mark.parametrize("name", ONE_OF_EACH_CLASS)
+def test_the_console_script_fails_cleanly_and_prints_what_the_table_records(
+        real_bad_runs, bad_runs, name):
+    cwd, result = real_bad_runs[name]
+    assert_failed_cleanly(cwd, result)
+    _, driven = bad_runs[name]
+    assert (result.returncode, result.stdout, result.stderr) == (
+        driven.returncode, driven.stdout, driven.stderr)
+
+
+@pytest.mark.parametrize("bad", BAD, ids=lambda b: b.id)
+def test_bad_input_fails_cleanly_and_writes_no_results(bad_runs, bad):
+    cwd, result = bad_runs[bad.id]
+    assert_failed_cleanly(cwd, result)
+    text = result.stdout + result.stderr
+    key, value = bad.lenient or (bad.key, bad.value)
+    assert any(key in line and value in line for line in output_lines(result)), text
+    for name in bad.valid:
+        assert name in text, f"{name!r} is not among the valid names listed:\n{text}"
+
+
+@pytest.mark.parametrize("bad", [
+    pytest.param(b, marks=pytest.mark.xfail(reason=b.xfail, strict=True)) if b.xfail else b
+    for b in BAD], ids=lambda b: b.id)
+def test_bad_input_is_exactly_one_line_naming_key_value_and_what_is_allowed(bad_runs, bad):
+    _, result = bad_runs[bad.id]
+    lines = output_lines(result)
+    assert len(lines) == 1, "\n".join(lines)
+    line = lines[0]
+    assert line.startswith("kt-run: error: ") and bad.key in line and bad.value in line, line
+    assert re.search(bad.allowed, line), line
+    for name in bad.valid:
+        assert name in line, line
+
+
+def test_hydra_full_error_shows_the_traceback(real_bad_runs):
+    cwd, result = real_bad_runs["full error"]
+    assert result.returncode != 0
+    assert "Traceback" in result.stderr
+    assert "ConfigError: schedule.duration=-5.0 is not allowed" in result.stderr
+    assert not list(cwd.rglob(RESULTS_NAME))
+
+
+# ----------------------------------------------------------------------------- determinism
+@pytest.fixture(scope="module")
+def good_runs(kt_run, tmp_path_factory):
+    jobs = {
+        "seed0": (tmp_path_factory.mktemp("seed0"), (*SMALL, "seed=0"), None),
+        "seed0 again": (tmp_path_factory.mktemp("seed0again"), (*SMALL, "seed=0"), None),
+        "seed1": (tmp_path_factory.mktemp("seed1"), (*SMALL, "seed=1"), None),
+    }
+    results = run_concurrently(kt_run, jobs)
+    for name, result in results.items():
+        assert result.returncode == 0, f"{name}: {result.stderr}"
+    return {name: (jobs[name][0] / "run", result) for name, result in results.items()}
+
+
+@pytest.fixture(scope="module")
+def reruns(good_runs, tmp_path_factory):
+    """After good_runs: second runs into an occupied directory, into a directory holding a
+    results.csv of unknown origin, and a run whose threshold keeps nothing (one DRIVER process)."""
+    seed0 = good_runs["seed0"][0]
+    orphan = tmp_path_factory.mktemp("orphan")
+    (orphan / "run").mkdir()
+    (orphan / "run" / RESULTS_NAME).write_bytes(FOREIGN)
+    before = {p: p.read_bytes() for p in (seed0 / RESULTS_NAME, seed0 / META_NAME)}
+    names = ["same config", "other config", "orphan", "keeps nothing"]
+    cases = [(seed0.parent, (*SMALL, "seed=0")), (seed0.parent, (*SMALL, "seed=1")),
+             (orphan, SMALL), (tmp_path_factory.mktemp("thr"), (*SMALL, "transfer.threshold=1e-9"))]
+    results = dict(zip(names, run_driver(cases)))
+    return seed0, before, dict(zip(names, (cwd / "run" for cwd, _ in cases))), results
+
+
+def test_a_run_from_another_directory_writes_only_its_run_directory(good_runs):
+    run_dir, result = good_runs["seed0"]
+    assert sorted(p.name for p in run_dir.parent.iterdir()) == ["run"]
+    assert (run_dir / RESULTS_NAME).is_file() and (run_dir / META_NAME).is_file()
+    assert f"results: {run_dir / RESULTS_NAME}" in result.stdout
+    assert "Traceback" not in result.stdout + result.stderr
+
+
+def test_the_same_seed_gives_byte_identical_results(good_runs):
+    first = (good_runs["seed0"][0] / RESULTS_NAME).read_bytes()
+    assert (good_runs["seed0 again"][0] / RESULTS_NAME).read_bytes() == first
+    assert first.count(b"\n") == 4  # header + evaluations at 0, 30 and 60 s
+
+
+def test_different_seeds_give_different_results(good_runs):
+    a = (good_runs["seed0"][0] / RESULTS_NAME).read_text().splitlines()
+    b = (good_runs["seed1"][0] / RESULTS_NAME).read_text().splitlines()
+    assert a[0] == b[0] and a[1:] != b[1:]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_in_process_after_another_seed_equals_kt_run_alone(good_runs, compose, tmp_path):
+    """seed 1 then seed 0 in one process == seed 0 alone in a fresh kt-run: no leaked state."""
+    from kt.cli import run_job
+
+    assert run_job(compose(*SMALL, "seed=1"), tmp_path / "one") is not None
+    assert run_job(compose(*SMALL, "seed=0"), tmp_path / "zero") is not None
+    expected = good_runs["seed0"][0]
+    assert (tmp_path / "zero" / RESULTS_NAME).read_bytes() == (expected / RESULTS_NAME).read_bytes()
+    recorded = json.loads((expected / META_NAME).read_text())["config_hash"]
+    assert json.loads((tmp_path / "zero" / META_NAME).read_text())["config_hash"] == recorded
+
+
+def test_a_threshold_that_keeps_nothing_completes(reruns):
+    import csv
+
+    _, _, run_dirs, results = reruns
+    assert results["keeps nothing"].returncode == 0, results["keeps nothing"].stderr
+    rows = list(csv.DictReader(open(run_dirs["keeps nothing"] / RESULTS_NAME)))
+    assert [r["time"] for r in rows] == ["0.0", "30.0", "60.0"]
+    assert [r["n_transferred"] for r in rows] == ["0", "0", "0"]
+    assert [r["reuse_fraction"] for r in rows] == ["", "0.0", "0.0"]
+    assert all(r["mean_error"] not in ("", "nan") for r in rows)
+
+
+# ----------------------------------------------------------------------------- output safety
+def test_rerunning_the_same_config_skips_and_keeps_the_results(reruns):
+    seed0, before, _, results = reruns
+    result = results["same config"]
+    assert result.returncode == 0, result.stderr
+    assert "already complete, skipped" in result.stdout + result.stderr
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def test_another_config_refuses_to_overwrite_the_results(reruns):
+    seed0, before, _, results = reruns
+    result = results["other config"]
+    lines = output_lines(result)
+    assert result.returncode != 0 and "Traceback" not in result.stdout + result.stderr
+    assert len(lines) == 1 and lines[0].startswith("kt-run: error: "), lines
+    assert str(seed0 / RESULTS_NAME) in lines[0] and "refusing to overwrite" in lines[0]
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def test_results_of_unknown_origin_are_never_overwritten(reruns):
+    _, _, run_dirs, results = reruns
+    kept = [p for p in run_dirs["orphan"].rglob("*") if p.is_file() and p.read_bytes() == FOREIGN]
+    assert kept, (f"the foreign results.csv is gone (exit {results['orphan'].returncode}): "
+                  f"{results['orphan'].stderr}")
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_a_run_that_finishes_meanwhile_is_not_overwritten(tmp_path, compose, monkeypatch):
+    import kt.experiment
+    from kt import cli
+
+    real_run = kt.experiment.run
+    shared = tmp_path / "shared"
+    outcome = {}
+
+    def run_job_quietly(name, overrides):
+        try:
+            outcome[name] = cli.run_job(compose(*SMALL, *overrides), shared)
+        except (SystemExit, Exception) as error:  # refused: the wanted behaviour for one of them
+            outcome[name] = error
+
+    def another_job_finishes_meanwhile(settings, progress=None):
+        if "seed=1" not in outcome:
+            outcome["seed=1"] = None
+            run_job_quietly("seed=1", ("seed=1",))
+        return real_run(settings, progress)
+
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    monkeypatch.setattr(kt.experiment, "run", another_job_finishes_meanwhile)
+    run_job_quietly("seed=0", ("seed=0",))
+    written = [name for name, result in outcome.items() if isinstance(result, Path)]
+    assert len(written) == 1, f"both jobs reported writing {shared}: {outcome}"
+    seeds = {line.split(",")[5] for line in (shared / RESULTS_NAME).read_text().splitlines()[1:]}
+    assert seeds == {written[0].split("=")[1]}
+
+
+def test_write_results_is_atomic_and_leaves_no_temporary_files(tmp_path):
+    write_results(tmp_path, [], config_hash="x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [RESULTS_NAME, META_NAME]

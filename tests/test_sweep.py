@@ -1,0 +1,255 @@
+"""Sweeps under Hydra's launchers: resume, refusal, determinism across launchers, kill -9.
+
+Every test runs ``kt-run -m`` as a subprocess in ``tmp_path`` with an explicit
+``hydra.sweep.dir`` and a tiny schedule (60 s of exploration, evaluated at 0, 30, 60 s), so each
+job takes a fraction of a second and most of a test's time is Python start-up.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import importlib.util
+import os
+import pty
+import re
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import termios
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from kt.results import completed_config_hash, read_results
+from kt.sweep import LEDGER_PREFIX, count_sweep_jobs, progress_line
+
+TINY = ["schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30"]
+ROWS = 3  # evaluations at 0, 30 and 60 s
+SUBDIR = "schedule.duration=60,schedule.eval_every=30,schedule.transfer_at=30,seed={seed}"
+
+
+def _kt_run() -> str:
+    beside = Path(sys.executable).with_name("kt-run")
+    found = str(beside) if beside.exists() else shutil.which("kt-run")
+    if not found:
+        pytest.skip("kt-run is not installed")
+    return found
+
+
+def _env(progress: bool = False) -> dict:
+    env = dict(os.environ)
+    env.pop("HYDRA_FULL_ERROR", None)
+    env.pop("KT_JOBS", None)
+    if progress:
+        env.pop("KT_NO_PROGRESS", None)
+    else:
+        env["KT_NO_PROGRESS"] = "1"
+    return env
+
+
+def kt(cwd: Path, sweep: Path, *overrides: str, check: bool = True, tty: bool = False,
+       timeout: float = 240) -> subprocess.CompletedProcess:
+    """``kt-run -m OVERRIDES`` into ``sweep``; ``tty`` gives it a terminal for stdout and stderr."""
+    args = [_kt_run(), "-m", *overrides, *TINY, f"hydra.sweep.dir={sweep}"]
+    if not tty:
+        done = subprocess.run(args, cwd=cwd, env=_env(), capture_output=True, text=True,
+                              timeout=timeout)
+        output = done.stdout + done.stderr
+    else:
+        master, slave = pty.openpty()
+        # a real terminal's size: tqdm draws nothing on a 0-column terminal
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 120, 0, 0))
+        process = subprocess.Popen(args, cwd=cwd, env=_env(progress=True), stdin=subprocess.DEVNULL,
+                                   stdout=slave, stderr=slave)
+        os.close(slave)
+        chunks = []
+
+        def read():
+            while True:
+                try:
+                    data = os.read(master, 65536)
+                except OSError:  # EIO: every holder of the terminal has gone
+                    return
+                if not data:
+                    return
+                chunks.append(data)
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        returncode = process.wait(timeout=timeout)
+        reader.join(timeout=10)
+        os.close(master)
+        output = b"".join(chunks).decode(errors="replace")
+        done = subprocess.CompletedProcess(args, returncode, output, "")
+    if check and done.returncode != 0:
+        raise AssertionError(f"kt-run exited {done.returncode}:\n{output[-4000:]}")
+    done.output = output
+    return done
+
+
+def job_dir(sweep: Path, seed: int) -> Path:
+    return sweep / SUBDIR.format(seed=seed)
+
+
+def results_bytes(sweep: Path, seeds) -> dict:
+    return {seed: (job_dir(sweep, seed) / "results.csv").read_bytes() for seed in seeds}
+
+
+def stamps(sweep: Path, seeds) -> dict:
+    return {(seed, name): (job_dir(sweep, seed) / name).stat().st_mtime_ns
+            for seed in seeds for name in ("results.csv", "results.json")}
+
+
+def completed(sweep: Path) -> list:
+    return sorted(p.parent.name for p in sweep.glob("*/results.json"))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> dict:
+    """An uninterrupted basic-launcher sweep of seeds 0-5: the bytes every other sweep must match.
+
+    It runs with a terminal, so it also shows that a basic sweep draws a progress bar per run.
+    """
+    base = tmp_path_factory.mktemp("reference")
+    done = kt(base, base / "sweep", "seed=range(6)", tty=True)
+    assert "exploring" in done.output, "no tqdm bar in a terminal under the basic launcher"
+    assert len(list((base / "sweep").glob("*/results.csv"))) == 6
+    assert "sweep: 6/6 jobs done, " in done.output
+    REFERENCE_SWEEP[0] = base / "sweep"
+    return results_bytes(base / "sweep", range(6))
+
+
+REFERENCE_SWEEP: list = [None]
+
+
+def test_basic_sweep_skips_finished_jobs_and_reruns_only_missing_ones(tmp_path, reference):
+    # the reference fixture ran this sweep once (6 jobs); rerun it in a copy (mtimes kept)
+    sweep = tmp_path / "sweep"
+    shutil.copytree(REFERENCE_SWEEP[0], sweep, copy_function=shutil.copy2)
+    seeds = range(6)
+    assert len(list(sweep.glob("*/results.csv"))) == 6
+    before = stamps(sweep, seeds)
+
+    again = kt(tmp_path, sweep, "seed=range(6)")
+    assert again.output.count("already complete, skipped") == 6
+    assert "sweep: 6/6 jobs done (6 skipped)" in again.output
+    assert stamps(sweep, seeds) == before
+
+    (job_dir(sweep, 2) / "results.csv").unlink()
+    # a kill between the renames of results.csv and results.json: the job is not complete
+    (job_dir(sweep, 4) / "results.json").unlink()
+    third = kt(tmp_path, sweep, "seed=range(6)")
+    assert third.output.count("already complete, skipped") == 4
+    assert "sweep: 6/6 jobs done (4 skipped)" in third.output
+    assert "seed=4/results.csv has no readable results.json (an interrupted write); running again" \
+        in third.output
+    after = stamps(sweep, seeds)
+    rerun = (2, 4)
+    assert {k: v for k, v in after.items() if k[0] not in rerun} == \
+        {k: v for k, v in before.items() if k[0] not in rerun}
+    assert results_bytes(sweep, seeds) == reference
+    assert all(completed_config_hash(job_dir(sweep, s)) for s in seeds)
+
+
+def test_job_dir_with_results_of_another_config_is_refused(tmp_path, reference):
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    # seed 1's job directory holds the results of seed 0: a different configuration.
+    shutil.copytree(job_dir(REFERENCE_SWEEP[0], 0), job_dir(sweep, 1), copy_function=shutil.copy2)
+    before = (job_dir(sweep, 1) / "results.csv").read_bytes(), stamps(sweep, [1])
+    done = kt(tmp_path, sweep, "seed=1,2", check=False)
+    assert done.returncode != 0
+    assert re.search(r"seed=1/results\.csv already holds results of a different configuration; "
+                     r"refusing to overwrite them", done.output), done.output[-3000:]
+    assert ((job_dir(sweep, 1) / "results.csv").read_bytes(), stamps(sweep, [1])) == before
+    # the refusal fails that job only: the rest of the sweep still ran
+    assert (job_dir(sweep, 2) / "results.csv").read_bytes() == reference[2]
+
+
+def test_joblib_matches_basic_and_draws_no_bars_in_workers(tmp_path, reference):
+    sweep = tmp_path / "sweep"
+    done = kt(tmp_path, sweep, "seed=range(4)", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+              tty=True)
+    assert "Joblib.Parallel(n_jobs=2" in done.output
+    assert "exploring" not in done.output, "a joblib worker drew a progress bar"
+    assert "sweep: 4/4 jobs done" in done.output
+    assert results_bytes(sweep, range(4)) == {s: reference[s] for s in range(4)}
+
+
+@pytest.mark.slow
+def test_submitit_local_sweep_of_four_jobs(tmp_path, reference):
+    sweep = tmp_path / "sweep"
+    done = kt(tmp_path, sweep, "seed=range(4)", "hydra/launcher=submitit_local")
+    assert "Submitit 'local' sweep output dir" in done.output
+    assert "sweep: 4/4 jobs done" in done.output
+    assert results_bytes(sweep, range(4)) == {s: reference[s] for s in range(4)}
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
+                    reason='hydra-ray-launcher is not installed (pip install "kt[ray]")')
+def test_ray_sweep_of_four_jobs(tmp_path, reference):
+    sweep = tmp_path / "sweep"
+    done = kt(tmp_path, sweep, "seed=range(4)", "hydra/launcher=ray",
+              "hydra.launcher.ray.init.num_cpus=2")
+    assert "Ray Launcher is launching 4 jobs" in done.output
+    assert "sweep: 4/4 jobs done" in done.output
+    assert results_bytes(sweep, range(4)) == {s: reference[s] for s in range(4)}
+
+
+def test_kill_9_of_the_process_group_then_rerun_completes_identically(tmp_path, reference):
+    sweep = tmp_path / "sweep"
+    args = [_kt_run(), "-m", "seed=range(6)", *TINY, f"hydra.sweep.dir={sweep}"]
+    process = subprocess.Popen(args, cwd=tmp_path, env=_env(), stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(completed(sweep)) < 2 and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        os.killpg(process.pid, signal.SIGKILL)
+    finally:
+        process.wait(timeout=30)
+    finished = completed(sweep)
+    assert 2 <= len(finished) < 6, f"the kill came too late or too early: {finished}"
+    for path in sweep.glob("*/results.csv"):  # never a truncated results.csv
+        assert len(read_results(path)) == ROWS
+    done_seeds = [int(name.rsplit("=", 1)[1]) for name in finished]
+    before = stamps(sweep, done_seeds)
+
+    rerun = kt(tmp_path, sweep, "seed=range(6)")
+    assert rerun.output.count("already complete, skipped") == len(done_seeds)
+    assert f"sweep: 6/6 jobs done ({len(done_seeds)} skipped)" in rerun.output
+    assert stamps(sweep, done_seeds) == before, "a finished job was run again"
+    assert results_bytes(sweep, range(6)) == reference
+    assert all(completed_config_hash(job_dir(sweep, s)) for s in range(6))
+    assert not list(sweep.glob(f"{LEDGER_PREFIX}*")), "a progress ledger was left behind"
+
+
+def test_count_sweep_jobs_follows_the_basic_sweeper():
+    def config(task, params=None, target="hydra._internal.core_plugins.basic_sweeper.BasicSweeper"):
+        return OmegaConf.create({"hydra": {"sweeper": {"_target_": target, "max_batch_size": None,
+                                                       "params": params},
+                                           "overrides": {"task": task}}})
+
+    assert count_sweep_jobs(config(["seed=range(10)", "transfer=lpa",
+                                    "schedule.transfer_at=60,120,180,240"])) == 40
+    fig3b = {"seed": "range(10)", "condition": "scratch,lpa@60,lpa@120,lpa@180,lpa@240"}
+    assert count_sweep_jobs(config(["experiment=fig3b"], fig3b)) == 50
+    assert count_sweep_jobs(config(["experiment=fig3b", "seed=0,1"], fig3b)) == 10
+    assert count_sweep_jobs(config([])) == 1
+    assert count_sweep_jobs(config(["seed=1,2"], target="some.OtherSweeper")) is None
+
+
+def test_progress_line():
+    assert progress_line(12, 40, 8, 4, 0, 35.2, 2.9) == \
+        "sweep: 12/40 jobs done (4 skipped), 35 s elapsed, ~81 s left"
+    assert progress_line(1, 40, 1, 0, 0, 9.0) == "sweep: 1/40 jobs done, 9 s elapsed"
+    assert progress_line(30, 40, 30, 0, 0, 4000, 400) == \
+        "sweep: 30/40 jobs done, 66 min 40 s elapsed, ~66 min 40 s left"
+    assert progress_line(3, None, 3, 0, 0, 9) == "sweep: 3 jobs done, 9 s elapsed"
+    assert progress_line(40, 40, 39, 0, 1, 100) == "sweep: 40/40 jobs done (1 failed), 100 s elapsed"
