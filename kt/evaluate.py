@@ -85,7 +85,7 @@ def _merge_new(coords, active, start, end, points, best_d2, best_i, found):
 @njit(cache=True)
 def _query_all(coords, active, nxt, nodes, split, points, best_d2, best_i, found):
     stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty(kdtree.STACK_SIZE)
+    stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
     for r in range(points.shape[0]):
         found[r] = kdtree.knn(coords, active, nxt, nodes, split, points[r], best_d2.shape[1],
                               stack_node, stack_bound, best_d2[r], best_i[r])

@@ -94,7 +94,7 @@ def _goal_babbling(q_store, coords, group, active, nxt, nodes, split, state, goa
     """
     d = q_store.shape[1]
     stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty(kdtree.STACK_SIZE)
+    stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
     best_d2 = np.empty(k)
     best_i = np.empty(k, dtype=np.int64)
     q = np.empty(d)

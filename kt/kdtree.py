@@ -9,14 +9,19 @@ Layout (plain arrays, so the exploration loop can be one compiled function):
 
 - ``coords`` (capacity, dim): the points, indexed by insertion order ``0..n-1``.
 - ``nxt`` (capacity,): per point, the next point of the same leaf (-1 ends the list).
-- ``nodes`` (node_capacity, 5) int32: ``[dim, left, right, head, count]``; ``left == -1`` is a leaf
-  holding ``count`` points in the list starting at ``head``; otherwise points with
-  ``coord[dim] < split`` live under ``left``.
+- ``nodes`` (node_capacity, 7) int32: ``[dim, left, right, head, count, tail, flags]``;
+  ``left == -1`` is a leaf holding ``count`` points in the list from ``head`` to ``tail``;
+  otherwise points with ``coord[dim] < split`` live under ``left``. A leaf's list is in insertion
+  order; ``flags`` marks a leaf whose points are all identical (``SAME``) and one whose list is
+  out of index order (``UNSORTED``, after a rebuild).
 - ``split`` (node_capacity,): the split value of inner nodes.
 - ``state`` (4,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth]``.
 
 Queries are exact. Equal distances are broken by the smaller index, so the answer does not depend
 on the shape of the tree (a brute-force search with the same rule gives the same neighbours).
+Clipped commands make exact duplicates (a corner of the joint limits is one position; goal
+babbling sends hundreds of samples there): a leaf of identical points cannot split, so a query
+reads only its first k active points, which are the best by the tie rule.
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ from numba import njit
 LEAF_SIZE = 12
 STACK_SIZE = 256
 N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH = 0, 1, 2, 3
-DIM, LEFT, RIGHT, HEAD, COUNT = 0, 1, 2, 3, 4
+DIM, LEFT, RIGHT, HEAD, COUNT, TAIL, FLAGS = 0, 1, 2, 3, 4, 5, 6
+SAME, UNSORTED = 1, 2
 _SCRAMBLE = 2654435761  # a prime: i -> i * p mod n is a permutation for every n < p
 
 
@@ -37,11 +43,44 @@ def new_tree(capacity: int, dim: int):
     coords = np.zeros((capacity, dim))
     nxt = np.full(capacity, -1, dtype=np.int32)
     node_capacity = max(capacity // 2, 64)
-    nodes = np.full((node_capacity, 5), -1, dtype=np.int32)
+    nodes = np.full((node_capacity, 7), -1, dtype=np.int32)
     nodes[0, COUNT] = 0
+    nodes[0, FLAGS] = 0
     split = np.zeros(node_capacity)
     state = np.array([0, 1, 0, 48], dtype=np.int64)
     return coords, nxt, nodes, split, state
+
+
+@njit(cache=True, inline="always")
+def _new_leaf(nodes, node):
+    nodes[node, DIM] = -1
+    nodes[node, LEFT] = -1
+    nodes[node, RIGHT] = -1
+    nodes[node, HEAD] = -1
+    nodes[node, COUNT] = 0
+    nodes[node, TAIL] = -1
+    nodes[node, FLAGS] = 0
+
+
+@njit(cache=True, inline="always")
+def _append(coords, nxt, nodes, node, point):
+    """Put ``point`` at the end of a leaf's list, keeping its flags true."""
+    nxt[point] = -1
+    tail = nodes[node, TAIL]
+    if tail == -1:
+        nodes[node, HEAD] = point
+    else:
+        nxt[tail] = point
+        if point < tail:
+            nodes[node, FLAGS] |= UNSORTED
+        if nodes[node, FLAGS] & SAME:
+            head = nodes[node, HEAD]
+            for c in range(coords.shape[1]):
+                if coords[point, c] != coords[head, c]:
+                    nodes[node, FLAGS] &= ~SAME
+                    break
+    nodes[node, TAIL] = point
+    nodes[node, COUNT] += 1
 
 
 @njit(cache=True)
@@ -69,7 +108,7 @@ def _split_leaf(coords, nxt, nodes, split, state, node):
             best_spread = hi - lo
             best_dim = c
     if best_dim < 0:
-        nodes[node, COUNT] = count  # all points equal: keep one (large) leaf
+        nodes[node, FLAGS] |= SAME  # all points equal: keep one (large) leaf
         return
     values = np.sort(coords[members, best_dim])
     value = values[count // 2]
@@ -81,27 +120,18 @@ def _split_leaf(coords, nxt, nodes, split, state, node):
     left = state[N_NODES]
     right = left + 1
     state[N_NODES] += 2
-    nodes[left, DIM] = -1
-    nodes[left, LEFT] = -1
-    nodes[left, RIGHT] = -1
-    nodes[left, HEAD] = -1
-    nodes[left, COUNT] = 0
-    nodes[right, DIM] = -1
-    nodes[right, LEFT] = -1
-    nodes[right, RIGHT] = -1
-    nodes[right, HEAD] = -1
-    nodes[right, COUNT] = 0
+    _new_leaf(nodes, left)
+    _new_leaf(nodes, right)
     for j in range(count):
         p = members[j]
-        child = left if coords[p, best_dim] < value else right
-        nxt[p] = nodes[child, HEAD]
-        nodes[child, HEAD] = p
-        nodes[child, COUNT] += 1
+        _append(coords, nxt, nodes, left if coords[p, best_dim] < value else right, p)
     nodes[node, DIM] = best_dim
     nodes[node, LEFT] = left
     nodes[node, RIGHT] = right
     nodes[node, HEAD] = -1
     nodes[node, COUNT] = 0
+    nodes[node, TAIL] = -1
+    nodes[node, FLAGS] = 0
     split[node] = value
 
 
@@ -115,9 +145,7 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
         else:
             node = nodes[node, RIGHT]
         depth += 1
-    nxt[point] = nodes[node, HEAD]
-    nodes[node, HEAD] = point
-    nodes[node, COUNT] += 1
+    _append(coords, nxt, nodes, node, point)
     count = nodes[node, COUNT]
     # Split at LEAF_SIZE, and again at each doubling for leaves of duplicates that cannot split.
     if count >= LEAF_SIZE and (count & (count - 1)) == 0 or count == LEAF_SIZE:
@@ -132,11 +160,7 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
 def _rebuild(coords, nxt, nodes, split, state):
     """Re-insert every point in a scrambled order; restores O(log n) depth after sorted input."""
     n = state[N_POINTS]
-    nodes[0, DIM] = -1
-    nodes[0, LEFT] = -1
-    nodes[0, RIGHT] = -1
-    nodes[0, HEAD] = -1
-    nodes[0, COUNT] = 0
+    _new_leaf(nodes, 0)
     state[N_NODES] = 1
     state[MAX_DEPTH] = 0
     for j in range(n):
@@ -155,40 +179,60 @@ def insert(coords, nxt, nodes, split, state, point):
         state[REBUILD_DEPTH] = min(limit, STACK_SIZE - 8)
 
 
+def new_stack(dim: int):
+    """Work arrays for ``knn``: node indices and, per entry, the squared distance from the query
+    to the node's cell followed by the per-dimension offsets that make it up."""
+    return np.empty(STACK_SIZE, dtype=np.int64), np.empty((STACK_SIZE, dim + 1))
+
+
 @njit(cache=True)
-def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_bound, best_d2, best_i):
+def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_box, best_d2, best_i):
     """The k nearest active points to ``query``: fills ``best_d2``/``best_i`` sorted, returns how many.
 
-    ``active[i] == 0`` hides point i. Ties in distance go to the smaller index.
+    ``active[i] == 0`` hides point i. Ties in distance go to the smaller index. A subtree is
+    skipped when the distance from the query to its cell exceeds the k-th best distance; that
+    distance is kept incrementally per dimension (Arya & Mount), so queries far from the data
+    (unreachable goals) prune as well as near ones.
     """
     dim = coords.shape[1]
+    off = np.empty(dim)
     found = 0
-    top = 0
     stack_node[0] = 0
-    stack_bound[0] = 0.0
+    for c in range(dim + 1):
+        stack_box[0, c] = 0.0
     top = 1
     while top > 0:
         top -= 1
         node = stack_node[top]
-        if found == k and stack_bound[top] > best_d2[k - 1]:
+        rd = stack_box[top, 0]
+        if found == k and rd > best_d2[k - 1]:
             continue
+        for c in range(dim):
+            off[c] = stack_box[top, c + 1]
         while nodes[node, LEFT] != -1:
-            diff = query[nodes[node, DIM]] - split[node]
+            axis = nodes[node, DIM]
+            diff = query[axis] - split[node]
             if diff < 0.0:
                 near = nodes[node, LEFT]
                 far = nodes[node, RIGHT]
             else:
                 near = nodes[node, RIGHT]
                 far = nodes[node, LEFT]
-            bound = diff * diff
-            if found < k or bound <= best_d2[k - 1]:
+            far_rd = rd - off[axis] * off[axis] + diff * diff
+            if found < k or far_rd <= best_d2[k - 1]:
                 stack_node[top] = far
-                stack_bound[top] = bound
+                stack_box[top, 0] = far_rd
+                for c in range(dim):
+                    stack_box[top, c + 1] = off[c]
+                stack_box[top, axis + 1] = diff
                 top += 1
             node = near
+        # In a leaf of identical points listed in index order, only the first k active can win.
+        budget = k if nodes[node, FLAGS] == SAME else -1
         p = nodes[node, HEAD]
-        while p != -1:
+        while p != -1 and budget != 0:
             if active[p]:
+                budget -= 1
                 d2 = 0.0
                 for c in range(dim):
                     delta = coords[p, c] - query[c]

@@ -62,7 +62,7 @@ def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, dist
 def predict_many(q_store, coords, group, active, nxt, nodes, split, goals, k, distance_weighted,
                  group_weights, out):
     stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty(kdtree.STACK_SIZE)
+    stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
     best_d2 = np.empty(k)
     best_i = np.empty(k, dtype=np.int64)
     for r in range(goals.shape[0]):

@@ -108,8 +108,7 @@ def filled(points, capacity=16):
 
 def tree_knn(model, query, k):
     """``kdtree.knn`` on the model's arrays: (indices, squared distances) nearest first."""
-    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty(kdtree.STACK_SIZE)
+    stack_node, stack_bound = kdtree.new_stack(model.coords_.shape[1])
     best_d2, best_i = np.empty(k), np.empty(k, dtype=np.int64)
     found = kdtree.knn(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
                        np.ascontiguousarray(query, dtype=float), k, stack_node, stack_bound,
