@@ -14,7 +14,8 @@ Layout (plain arrays, so the exploration loop can be one compiled function):
   otherwise points with ``coord[dim] < split`` live under ``left``. A leaf's list is in insertion
   order; ``flags`` marks a leaf whose points are all identical (``SAME``) and one whose list is
   out of index order (``UNSORTED``, after a rebuild).
-- ``split`` (node_capacity,): the split value of inner nodes.
+- ``split`` (node_capacity, 1 + 2 dim): per node the split value (inner nodes), then the
+  bounding box of the points below it, lower corner then upper corner.
 - ``state`` (4,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth]``.
 
 Queries are exact. Equal distances are broken by the smaller index, so the answer does not depend
@@ -45,26 +46,60 @@ def new_tree(capacity: int, dim: int):
     node_capacity = max(capacity // 2, 64)
     nodes = np.full((node_capacity, 7), -1, dtype=np.int32)
     nodes[0, COUNT] = 0
-    nodes[0, FLAGS] = 0
-    split = np.zeros(node_capacity)
+    nodes[0, FLAGS] = 1  # SAME: see _new_leaf
+    split = np.zeros((node_capacity, 1 + 2 * dim))
+    split[0, 1:1 + dim] = np.inf
+    split[0, 1 + dim:] = -np.inf
     state = np.array([0, 1, 0, 48], dtype=np.int64)
     return coords, nxt, nodes, split, state
 
 
 @njit(cache=True, inline="always")
-def _new_leaf(nodes, node):
+def _widen(split, node, point_coords):
+    """Grow a node's bounding box to hold one point."""
+    dim = point_coords.shape[0]
+    for c in range(dim):
+        v = point_coords[c]
+        if v < split[node, 1 + c]:
+            split[node, 1 + c] = v
+        if v > split[node, 1 + dim + c]:
+            split[node, 1 + dim + c] = v
+
+
+@njit(cache=True, inline="always")
+def _box_distance(split, node, query):
+    """Squared distance from ``query`` to the bounding box of node ``node``."""
+    dim = query.shape[0]
+    d2 = 0.0
+    for c in range(dim):
+        lo = split[node, 1 + c] - query[c]
+        hi = query[c] - split[node, 1 + dim + c]
+        if lo > 0.0:
+            d2 += lo * lo
+        elif hi > 0.0:
+            d2 += hi * hi
+    return d2
+
+
+@njit(cache=True, inline="always")
+def _new_leaf(nodes, split, node):
     nodes[node, DIM] = -1
     nodes[node, LEFT] = -1
     nodes[node, RIGHT] = -1
     nodes[node, HEAD] = -1
     nodes[node, COUNT] = 0
     nodes[node, TAIL] = -1
-    nodes[node, FLAGS] = 0
+    nodes[node, FLAGS] = SAME  # no points yet: trivially all identical; _append keeps it true
+    dim = (split.shape[1] - 1) // 2
+    for c in range(dim):
+        split[node, 1 + c] = np.inf
+        split[node, 1 + dim + c] = -np.inf
 
 
 @njit(cache=True, inline="always")
-def _append(coords, nxt, nodes, node, point):
-    """Put ``point`` at the end of a leaf's list, keeping its flags true."""
+def _append(coords, nxt, nodes, split, node, point):
+    """Put ``point`` at the end of a leaf's list, keeping its flags and box true."""
+    _widen(split, node, coords[point])
     nxt[point] = -1
     tail = nodes[node, TAIL]
     if tail == -1:
@@ -108,8 +143,7 @@ def _split_leaf(coords, nxt, nodes, split, state, node):
             best_spread = hi - lo
             best_dim = c
     if best_dim < 0:
-        nodes[node, FLAGS] |= SAME  # all points equal: keep one (large) leaf
-        return
+        return  # all points equal (SAME): keep one large leaf, read k of it per query
     values = np.sort(coords[members, best_dim])
     value = values[count // 2]
     if value == values[0]:
@@ -120,11 +154,11 @@ def _split_leaf(coords, nxt, nodes, split, state, node):
     left = state[N_NODES]
     right = left + 1
     state[N_NODES] += 2
-    _new_leaf(nodes, left)
-    _new_leaf(nodes, right)
+    _new_leaf(nodes, split, left)
+    _new_leaf(nodes, split, right)
     for j in range(count):
         p = members[j]
-        _append(coords, nxt, nodes, left if coords[p, best_dim] < value else right, p)
+        _append(coords, nxt, nodes, split, left if coords[p, best_dim] < value else right, p)
     nodes[node, DIM] = best_dim
     nodes[node, LEFT] = left
     nodes[node, RIGHT] = right
@@ -132,7 +166,7 @@ def _split_leaf(coords, nxt, nodes, split, state, node):
     nodes[node, COUNT] = 0
     nodes[node, TAIL] = -1
     nodes[node, FLAGS] = 0
-    split[node] = value
+    split[node, 0] = value
 
 
 @njit(cache=True)
@@ -140,15 +174,21 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
     node = 0
     depth = 0
     while nodes[node, LEFT] != -1:
-        if coords[point, nodes[node, DIM]] < split[node]:
+        _widen(split, node, coords[point])
+        if coords[point, nodes[node, DIM]] < split[node, 0]:
             node = nodes[node, LEFT]
         else:
             node = nodes[node, RIGHT]
         depth += 1
-    _append(coords, nxt, nodes, node, point)
+    was_same = nodes[node, FLAGS] & SAME
+    _append(coords, nxt, nodes, split, node, point)
     count = nodes[node, COUNT]
-    # Split at LEAF_SIZE, and again at each doubling for leaves of duplicates that cannot split.
-    if count >= LEAF_SIZE and (count & (count - 1)) == 0 or count == LEAF_SIZE:
+    same = nodes[node, FLAGS] & SAME
+    # Split a full leaf, unless its points are all identical; a leaf of duplicates splits as soon
+    # as a different point joins it; and every doubling retries (a split can fail for lack of
+    # node space, which the caller then grows).
+    full = count == LEAF_SIZE or (count > LEAF_SIZE and ((count & (count - 1)) == 0 or was_same))
+    if full and not same:
         _split_leaf(coords, nxt, nodes, split, state, node)
         if nodes[node, LEFT] != -1:
             depth += 1
@@ -160,7 +200,7 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
 def _rebuild(coords, nxt, nodes, split, state):
     """Re-insert every point in a scrambled order; restores O(log n) depth after sorted input."""
     n = state[N_POINTS]
-    _new_leaf(nodes, 0)
+    _new_leaf(nodes, split, 0)
     state[N_NODES] = 1
     state[MAX_DEPTH] = 0
     for j in range(n):
@@ -176,12 +216,12 @@ def insert(coords, nxt, nodes, split, state, point):
         _rebuild(coords, nxt, nodes, split, state)
         # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
         limit = max(48, 4 * int(np.log2(state[N_POINTS] + 1)) + 16, state[MAX_DEPTH] + 8)
-        state[REBUILD_DEPTH] = min(limit, STACK_SIZE - 8)
+        state[REBUILD_DEPTH] = min(limit, STACK_SIZE // 2 - 4)  # knn pushes two nodes a level
 
 
 def new_stack(dim: int):
     """Work arrays for ``knn``: node indices and, per entry, the squared distance from the query
-    to the node's cell followed by the per-dimension offsets that make it up."""
+    to the node's box (column 0; the other columns are spare)."""
     return np.empty(STACK_SIZE, dtype=np.int64), np.empty((STACK_SIZE, dim + 1))
 
 
@@ -190,43 +230,39 @@ def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_box, best
     """The k nearest active points to ``query``: fills ``best_d2``/``best_i`` sorted, returns how many.
 
     ``active[i] == 0`` hides point i. Ties in distance go to the smaller index. A subtree is
-    skipped when the distance from the query to its cell exceeds the k-th best distance; that
-    distance is kept incrementally per dimension (Arya & Mount), so queries far from the data
-    (unreachable goals) prune as well as near ones.
+    skipped when the distance from the query to the bounding box of its points exceeds the k-th
+    best distance. Boxes of points, not cells of space: a goal outside the workspace would
+    otherwise reach every cell along the workspace's edge (about sqrt(n) of them).
     """
     dim = coords.shape[1]
-    off = np.empty(dim)
     found = 0
     stack_node[0] = 0
-    for c in range(dim + 1):
-        stack_box[0, c] = 0.0
+    stack_box[0, 0] = _box_distance(split, 0, query)
     top = 1
     while top > 0:
         top -= 1
         node = stack_node[top]
-        rd = stack_box[top, 0]
-        if found == k and rd > best_d2[k - 1]:
+        if found == k and stack_box[top, 0] > best_d2[k - 1]:
             continue
-        for c in range(dim):
-            off[c] = stack_box[top, c + 1]
         while nodes[node, LEFT] != -1:
-            axis = nodes[node, DIM]
-            diff = query[axis] - split[node]
-            if diff < 0.0:
-                near = nodes[node, LEFT]
-                far = nodes[node, RIGHT]
+            left = nodes[node, LEFT]
+            right = nodes[node, RIGHT]
+            d_left = _box_distance(split, left, query)
+            d_right = _box_distance(split, right, query)
+            if d_left <= d_right:
+                near, far, d_near, d_far = left, right, d_left, d_right
             else:
-                near = nodes[node, RIGHT]
-                far = nodes[node, LEFT]
-            far_rd = rd - off[axis] * off[axis] + diff * diff
-            if found < k or far_rd <= best_d2[k - 1]:
+                near, far, d_near, d_far = right, left, d_right, d_left
+            if found < k or d_far <= best_d2[k - 1]:
                 stack_node[top] = far
-                stack_box[top, 0] = far_rd
-                for c in range(dim):
-                    stack_box[top, c + 1] = off[c]
-                stack_box[top, axis + 1] = diff
+                stack_box[top, 0] = d_far
                 top += 1
+            if found == k and d_near > best_d2[k - 1]:
+                node = -1
+                break
             node = near
+        if node == -1:
+            continue
         # In a leaf of identical points listed in index order, only the first k active can win.
         budget = k if nodes[node, FLAGS] == SAME else -1
         p = nodes[node, HEAD]
@@ -266,7 +302,7 @@ def within(coords, active, nxt, nodes, split, query, radius, stack_node, out):
         top -= 1
         node = stack_node[top]
         while nodes[node, LEFT] != -1:
-            diff = query[nodes[node, DIM]] - split[node]
+            diff = query[nodes[node, DIM]] - split[node, 0]
             if diff < 0.0:
                 near = nodes[node, LEFT]
                 far = nodes[node, RIGHT]
