@@ -196,7 +196,7 @@ class GoalBabbling:
         limits = self.arm.limits_array
         lower, upper = limits[:, 0].copy(), limits[:, 1].copy()
         babble = min(n_steps, max(0, self.motor_babbling - self.n_own))
-        if self.model.n_active == 0 and babble == 0 and n_steps > 0:
+        if self.model.n_stored == 0 and babble == 0 and n_steps > 0:
             babble = 1  # an empty model cannot predict: the first command is random
         if babble:
             q = lower + self.motor_stream.take(babble) * (upper - lower)
