@@ -21,13 +21,16 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    model of 10^5 samples; references: numpy brute force (timed on a subset of the points and
    scaled linearly, stated in the row) and a freshly built ``scipy.spatial.cKDTree`` plus the same
    weighting and kinematics. Also 10^4 random reachable points in random order (a stress case).
-4. Memory: a fresh subprocess explores a three-link model to 10^6 samples and reports its peak
-   resident set (``ru_maxrss``), its RSS before and after, and the model's own arrays. The goal
-   is judged on the growth of the resident set while the model is built (the interpreter with
-   numpy and numba already holds ~150 MB before the first sample; that line is printed too).
+4. Memory: a fresh subprocess explores a three-link model to 10^6 samples (past the memory
+   budget the rest is inserted as uniform commands: memory depends on n, not on how the samples
+   came) and reports its peak resident set, its RSS before and after, and the model's own arrays.
+   The peak is ``VmHWM``: ``ru_maxrss`` survives ``execve`` and would report the parent's peak.
+   The goal is judged on the growth of the resident set while the model is built (the interpreter
+   with numpy, numba and Hydra already holds ~185 MB before the first sample; printed too).
 5. Full runs of ``kt.experiment.run`` with Hydra-composed settings: the default two-link run (LPA
    at 180 s, 1000 s), a three-link LPA run (5000 s) and a long three-link run
-   (``schedule.duration=200000 transfer=none schedule.eval_every=20000``).
+   (``schedule.duration=200000 transfer=none``, with ``schedule.eval_every=20000`` and with the
+   default 60 s, i.e. 3334 evaluations).
 6. With ``--reproduce``: the wall time of ``make reproduce OUT=<tmpdir>`` (start-up included; run
    as ``make -o .venv/.installed reproduce`` so that a stamp older than pyproject.toml does not
    reinstall the environment during the measurement).
@@ -228,8 +231,6 @@ def ckdtree_eval(arm, q_stored, x_stored, points, k=3):
 def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points, brute_points,
                seed=0, log=print):
     """Per-step cost of kt and of the brute-force loop at each stored size; evaluation at 10^5."""
-    from kt.evaluate import reaching_errors
-
     arm, model, explorer, cfg = make_explorer(arm_name, seed)
     limits = arm.limits_array
     lower, upper = limits[:, 0].copy(), limits[:, 1].copy()
