@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from kt import kdtree
-from kt.models import NearestNeighbourInverse
+from kt.models import NearestNeighbourInverse, weighted_command
 from kt.robots import PlanarArm, planar_forward_one
 
 
@@ -95,26 +95,13 @@ def _query_all(coords, active, nxt, nodes, split, points, best_d2, best_i, found
 def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, points,
             lower, upper, lengths, out):
     """Weighted mean command of each cached neighbourhood, executed: distance to the test point."""
-    d = q_store.shape[1]
-    q = np.empty(d)
+    q = np.empty(q_store.shape[1])
     x = np.empty(2)
     for r in range(points.shape[0]):
-        for c in range(d):
-            q[c] = 0.0
-        exact = distance_weighted and best_d2[r, 0] == 0.0
-        total = 0.0
-        for j in range(found[r]):
-            if exact and best_d2[r, j] != 0.0:
-                break
-            p = best_i[r, j]
-            w = group_weights[group[p]]
-            if distance_weighted and not exact:
-                w = w / np.sqrt(best_d2[r, j])
-            total += w
-            for c in range(d):
-                q[c] += w * q_store[p, c]
-        for c in range(d):
-            q[c] = min(max(q[c] / total, lower[c]), upper[c])
+        weighted_command(q_store, group, group_weights, best_d2[r], best_i[r], found[r],
+                         distance_weighted, q)
+        for c in range(q.shape[0]):
+            q[c] = min(max(q[c], lower[c]), upper[c])
         planar_forward_one(q, lengths, x)
         out[r] = np.sqrt((x[0] - points[r, 0]) ** 2 + (x[1] - points[r, 1]) ** 2)
 

@@ -25,13 +25,8 @@ WEIGHTS = ("distance", "uniform")
 
 
 @njit(cache=True)
-def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, distance_weighted,
-                group_weights, stack_node, stack_bound, best_d2, best_i, out):
-    """Weighted k-NN prediction for one goal into ``out`` (d,); returns the neighbours used."""
-    found = kdtree.knn(coords, active, nxt, nodes, split, goal, k, stack_node, stack_bound,
-                       best_d2, best_i)
-    if found == 0:
-        return 0
+def weighted_command(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, out):
+    """The weighted mean (d,) into ``out`` of the commands of ``found`` neighbours, nearest first."""
     d = q_store.shape[1]
     for c in range(d):
         out[c] = 0.0
@@ -55,6 +50,16 @@ def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, dist
                 out[c] += w * q_store[best_i[j], c]
     for c in range(d):
         out[c] /= total
+
+
+@njit(cache=True)
+def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, distance_weighted,
+                group_weights, stack_node, stack_bound, best_d2, best_i, out):
+    """Weighted k-NN prediction for one goal into ``out`` (d,); returns the neighbours used."""
+    found = kdtree.knn(coords, active, nxt, nodes, split, goal, k, stack_node, stack_bound,
+                       best_d2, best_i)
+    if found > 0:
+        weighted_command(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, out)
     return found
 
 
