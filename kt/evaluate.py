@@ -132,7 +132,7 @@ class Evaluator:
         if self.parametric is not None:
             q = np.clip(self.parametric.predict(self.points), self.lower, self.upper)
             return np.linalg.norm(self.arm.forward(q) - self.points, axis=1)
-        if model.n_active == 0:
+        if not model.has_active():
             home = self.arm.limits_array.mean(axis=1, keepdims=True).T
             return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)
         n = model.n_stored

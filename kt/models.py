@@ -148,14 +148,21 @@ class NearestNeighbourInverse:
     @property
     def n_active(self) -> int:
         """Samples a query can see."""
-        return 0 if self._d is None else int(self.active_[: self.n_stored].sum())
+        return 0 if self._d is None else int(np.count_nonzero(self.active_[: self.n_stored]))
+
+    def has_active(self) -> bool:
+        """Whether a query can see any sample; stops at the first active flag."""
+        if self._d is None or self.n_stored == 0:
+            return False
+        active = self.active_[: self.n_stored].view(bool)
+        return bool(active[active.argmax()])
 
     def count(self, group: int) -> int:
         """Active samples of a group (``OWN`` or ``TRANSFERRED``)."""
         if self._d is None:
             return 0
         n = self.n_stored
-        return int(((self.group_[:n] == group) & (self.active_[:n] == 1)).sum())
+        return int(np.count_nonzero((self.group_[:n] == group) & self.active_[:n].view(bool)))
 
     # -- learning ------------------------------------------------------------------------------
     def partial_fit(self, q, x, group: int = OWN):
@@ -195,7 +202,7 @@ class NearestNeighbourInverse:
 
     def predict(self, x) -> np.ndarray:
         """Commands (n, d) for goals ``x`` (n, m)."""
-        if self.n_active == 0:
+        if not self.has_active():
             raise RuntimeError("NearestNeighbourInverse has no samples: call partial_fit first")
         x = np.ascontiguousarray(x, dtype=float)
         if x.ndim != 2 or x.shape[1] != self._m:
