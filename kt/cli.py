@@ -183,13 +183,12 @@ def _check_overrides(args: list[str]) -> str | None:
     overrides against the schema and the packaged groups first; what it cannot judge (range
     sweeps, ``+``/``~`` overrides, ``hydra.*``, extra config folders) is left to Hydra.
     """
-    from importlib import resources
-
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
     from omegaconf.errors import ConfigKeyError, ValidationError
 
     from kt.config import Settings
+    from kt.robots import config_options
 
     if any(a.startswith(("--config-dir", "-cd", "--config-path", "-cp")) or "hydra.searchpath" in a
            for a in args):
@@ -211,8 +210,7 @@ def _check_overrides(args: list[str]) -> str | None:
             values = [override.value()]
         for value in values:
             if key in CONFIG_GROUPS:
-                folder = resources.files("kt.conf") / key
-                options = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+                options = config_options(key)
                 if value is not None and value not in options:
                     return f"{key}={value!r} is not allowed: valid {key} configs: {', '.join(options)}"
                 continue

@@ -124,6 +124,14 @@ class RobotPair:
             )
 
 
+def config_options(group: str) -> list:
+    """The option names of a packaged config group (``conf/GROUP/*.yaml``), sorted."""
+    from importlib import resources
+
+    folder = resources.files("kt.conf") / group
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
 def load_pair(name: str) -> RobotPair:
     """The robot pair of ``conf/robot/NAME.yaml`` (the same file ``robot=NAME`` composes)."""
     from importlib import resources
@@ -131,7 +139,7 @@ def load_pair(name: str) -> RobotPair:
     from omegaconf import OmegaConf
 
     folder = resources.files("kt.conf") / "robot"
-    names = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    names = config_options("robot")
     if name not in names:
         raise ValueError(f"unknown robot {name!r}; valid robots: {', '.join(names)}")
     data = OmegaConf.to_container(OmegaConf.load(str(folder / f"{name}.yaml")))
