@@ -83,12 +83,12 @@ def _merge_new(coords, active, start, end, points, best_d2, best_i, found):
 
 
 @njit(cache=True)
-def _query_all(coords, active, nxt, nodes, split, points, best_d2, best_i, found):
+def _query_all(tree, active, points, best_d2, best_i, found):
     stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
+    stack_bound = np.empty((kdtree.STACK_SIZE, points.shape[1] + 1))
     for r in range(points.shape[0]):
-        found[r] = kdtree.knn(coords, active, nxt, nodes, split, points[r], best_d2.shape[1],
-                              stack_node, stack_bound, best_d2[r], best_i[r])
+        found[r] = kdtree.knn(tree, active, points[r], best_d2.shape[1], stack_node, stack_bound,
+                              best_d2[r], best_i[r])
 
 
 @njit(cache=True)
@@ -139,8 +139,8 @@ class Evaluator:
         cached = self.best_i[self.found > 0]
         retired = cached.size and not np.all(model.active_[cached[cached >= 0]])
         if retired or n - self.seen > self.FRESH_SEARCH or self.seen == 0:
-            _query_all(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
-                       self.points, self.best_d2, self.best_i, self.found)
+            _query_all(model.tree_, model.active_, self.points, self.best_d2, self.best_i,
+                       self.found)
         else:
             _merge_new(model.coords_, model.active_, self.seen, n, self.points, self.best_d2,
                        self.best_i, self.found)

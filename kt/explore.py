@@ -82,16 +82,17 @@ class GoalRegion:
 
 
 @njit(cache=True)
-def _goal_babbling(q_store, coords, group, active, nxt, nodes, split, state, goals, noise, lower,
-                   upper, lengths, k, distance_weighted, group_weights, weight0, decay_steps,
-                   since_transfer, f_coords, f_active, f_nxt, f_nodes, f_split, f_index, f_radius):
+def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, lengths, k,
+                   distance_weighted, group_weights, weight0, decay_steps, since_transfer,
+                   f_tree, f_active, f_index, f_radius):
     """The exploration loop: one goal-babbling step per row of ``goals`` and ``noise``.
 
     Down-weighting: after a transfer (``since_transfer >= 0``) transferred samples weigh
     ``weight0 * exp(-since_transfer / decay_steps)`` (no decay when ``decay_steps <= 0``).
-    Forgetting: ``f_*`` is a k-d tree over the transferred samples' commands, scaled by the joint
-    ranges; every own command retires the transferred samples within ``f_radius`` of it.
+    Forgetting: ``f_tree`` is a k-d tree over the transferred samples' commands, scaled by the
+    joint ranges; every own command retires the transferred samples within ``f_radius`` of it.
     """
+    coords, state = tree[0], tree[5]
     d = q_store.shape[1]
     stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
     stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
@@ -100,29 +101,28 @@ def _goal_babbling(q_store, coords, group, active, nxt, nodes, split, state, goa
     q = np.empty(d)
     scaled = np.empty(d)
     hits = np.empty(256, dtype=np.int64)
-    forgetting = f_radius > 0.0 and f_coords.shape[0] > 0
+    forgetting = f_radius > 0.0 and f_tree[5][kdtree.N_POINTS] > 0
     for s in range(goals.shape[0]):
         if since_transfer >= 0:
             if decay_steps > 0:
                 group_weights[1] = max(weight0 * np.exp(-since_transfer / decay_steps), 1e-300)
             since_transfer += 1
         n = state[kdtree.N_POINTS]
-        predict_one(q_store, coords, group, active, nxt, nodes, split, goals[s], k,
-                    distance_weighted, group_weights, stack_node, stack_bound, best_d2, best_i, q)
+        predict_one(q_store, tree, group, active, goals[s], k, distance_weighted, group_weights,
+                    stack_node, stack_bound, best_d2, best_i, q)
         for c in range(d):
             value = q[c] + noise[s, c]
             q_store[n, c] = min(max(value, lower[c]), upper[c])
         planar_forward_one(q_store[n], lengths, coords[n])
         group[n] = 0
         active[n] = 1
-        kdtree.insert(coords, nxt, nodes, split, state, n)
+        kdtree.insert(tree, n)
         if forgetting:
             for c in range(d):
                 scaled[c] = (q_store[n, c] - lower[c]) / (upper[c] - lower[c])
             found = hits.shape[0]
             while found == hits.shape[0]:
-                found = kdtree.within(f_coords, f_active, f_nxt, f_nodes, f_split, scaled,
-                                      f_radius, stack_node, hits)
+                found = kdtree.within(f_tree, f_active, scaled, f_radius, stack_node, hits)
                 for j in range(found):
                     f_active[hits[j]] = 0
                     active[f_index[hits[j]]] = 0
@@ -134,21 +134,22 @@ class Forgetting:
 
     def __init__(self, q_transferred: np.ndarray, model_index: np.ndarray, lower, upper, radius: float):
         n, d = q_transferred.shape
-        self.coords, self.nxt, self.nodes, self.split, self.state = kdtree.new_tree(max(n, 1), d)
-        self.active = np.zeros(self.coords.shape[0], dtype=np.uint8)
-        self.index = np.zeros(self.coords.shape[0], dtype=np.int64)
+        self.tree = kdtree.new_tree(max(n, 1), d)
+        capacity = self.tree[0].shape[0]
+        self.active = np.zeros(capacity, dtype=np.uint8)
+        self.index = np.zeros(capacity, dtype=np.int64)
         self.radius = float(radius)
         scaled = (q_transferred - lower) / (upper - lower)
-        _fill_tree(self.coords, self.nxt, self.nodes, self.split, self.state, self.active, scaled)
+        _fill_tree(self.tree, self.active, scaled)
         self.index[:n] = model_index
 
 
 @njit(cache=True)
-def _fill_tree(coords, nxt, nodes, split, state, active, points):
+def _fill_tree(tree, active, points):
     for i in range(points.shape[0]):
-        coords[i] = points[i]
+        tree[0][i] = points[i]
         active[i] = 1
-        kdtree.insert(coords, nxt, nodes, split, state, i)
+        kdtree.insert(tree, i)
 
 
 _NO_FORGETTING = Forgetting(np.zeros((0, 1)), np.zeros(0, dtype=np.int64), np.zeros(1), np.ones(1), 0.0)
@@ -216,11 +217,10 @@ class GoalBabbling:
             model.reserve(steps)
             f = self.forgetting
             self.since_transfer = _goal_babbling(
-                model.q_, model.coords_, model.group_, model.active_, model.nxt_, model.nodes_,
-                model.split_, model.state_, goals, noise, lower, upper, lengths, model.k,
-                model.weights == "distance", model.group_weights_, model.transfer_weight,
-                self.weight_decay_steps, self.since_transfer, f.coords, f.active, f.nxt, f.nodes,
-                f.split, f.index, f.radius)
+                model.q_, model.tree_, model.group_, model.active_, goals, noise, lower, upper,
+                lengths, model.k, model.weights == "distance", model.group_weights_,
+                model.transfer_weight, self.weight_decay_steps, self.since_transfer, f.tree,
+                f.active, f.index, f.radius)
             self.n_own += steps
             remaining -= steps
 

@@ -2,27 +2,46 @@
 
 Why: goal babbling queries the model once per step and inserts one sample per step. Rebuilding a
 tree per query, or searching every sample, makes a step cost grow with the data. Here insertion
-walks one root-to-leaf path and a query visits a few leaves, so a step costs about the same at
-10^3 and at 10^6 stored samples (``make bench`` measures it).
+walks one root-to-leaf path and a query visits a few leaves: a step's cost grows with the depth
+of the tree and with cache misses, not with the number of samples searched (``make bench``
+measures it at 10^3 to 10^6 samples).
 
-Layout (plain arrays, so the exploration loop can be one compiled function):
+A tree is a tuple of plain arrays, so the exploration loop can be one compiled function:
+``tree = (coords, bxy, bid, nodes, split, state)``.
 
-- ``coords`` (capacity, dim): the points, indexed by insertion order ``0..n-1``.
-- ``nxt`` (capacity,): per point, the next point of the same leaf (-1 ends the list).
+- ``coords`` (capacity, dim): the points, indexed by insertion order ``0..n-1`` (the caller
+  fills row ``n`` before ``insert(tree, n)``).
+- ``bxy`` (block_capacity, LEAF_SIZE, dim) and ``bid`` (block_capacity, LEAF_SIZE + 1) int32:
+  the leaves' points, copied into fixed blocks of ``LEAF_SIZE`` slots (``bxy`` the coordinates,
+  ``bid`` the point indices; column ``LEAF_SIZE`` of ``bid`` links the next block of the same
+  leaf, or the next free block). A query reads a leaf as a few contiguous cache lines instead of
+  chasing points scattered over the whole ``coords`` array: at 10^6 points that is the difference.
 - ``nodes`` (node_capacity, 7) int32: ``[dim, left, right, head, count, tail, flags]``;
-  ``left == -1`` is a leaf holding ``count`` points in the list from ``head`` to ``tail``;
-  otherwise points with ``coord[dim] < split`` live under ``left``. A leaf's list is in insertion
-  order; ``flags`` marks a leaf whose points are all identical (``SAME``) and one whose list is
-  out of index order (``UNSORTED``, after a rebuild).
-- ``split`` (node_capacity, 1 + 2 dim): per node the split value (inner nodes), then the
-  bounding box of the points below it, lower corner then upper corner.
-- ``state`` (4,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth]``.
+  ``left == -1`` is a leaf holding ``count`` points in the blocks from ``head`` to ``tail``;
+  otherwise points with ``coord[dim] < split`` live under ``left``. A leaf's points are in
+  insertion order; ``flags`` marks a leaf whose points are all identical (``SAME``) and one whose
+  points are out of index order (``UNSORTED``, after a rebuild).
+- ``split`` (node_capacity, 1 + 2 dim + 6): per node the split value (inner nodes), the bounding
+  box of the points below it (lower corner, upper corner), and an oriented box of their
+  projections on the plane of the first two coordinates, ``(x, y)`` (``(x, 0)`` for points of one
+  dimension): ``[cos, sin, u_lo, w_lo, u_hi, w_hi]`` with ``u = cos x + sin y`` and
+  ``w = cos y - sin x``, its axes the principal axes of the node's first points (fixed when the
+  node is made; later points only widen it).
+- ``state`` (6,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth, n_blocks, free_block]``.
 
 Queries are exact. Equal distances are broken by the smaller index, so the answer does not depend
 on the shape of the tree (a brute-force search with the same rule gives the same neighbours).
 Clipped commands make exact duplicates (a corner of the joint limits is one position; goal
 babbling sends hundreds of samples there): a leaf of identical points cannot split, so a query
 reads only its first k active points, which are the best by the tie rule.
+
+Why the oriented box: a goal outside the workspace has its nearest samples on the boundary,
+which clipping to the joint limits makes a curve densely covered by samples. An axis-aligned box
+around a piece of a slanted curve reaches out from it by about half its length, so a far query
+cannot rule out the boxes of about sqrt(n) pieces near its nearest point; a box aligned with the
+piece is only as thick as the piece is curved, and a far query reads a handful of leaves. Both
+boxes are kept for every node, with no branch on the dimension: a branch in the bound made the
+search twice as slow.
 """
 
 from __future__ import annotations
@@ -30,33 +49,76 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-LEAF_SIZE = 12
+LEAF_SIZE = 12  # points a leaf holds before it splits; slots per block
 STACK_SIZE = 256
-N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH = 0, 1, 2, 3
+N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH, N_BLOCKS, FREE = 0, 1, 2, 3, 4, 5
 DIM, LEFT, RIGHT, HEAD, COUNT, TAIL, FLAGS = 0, 1, 2, 3, 4, 5, 6
 SAME, UNSORTED = 1, 2
+NEXT = LEAF_SIZE  # column of ``bid`` that links blocks
 _SCRAMBLE = 2654435761  # a prime: i -> i * p mod n is a permutation for every n < p
+_ROUNDING = 1e-12  # oriented-box gaps shrink by this much per unit of coordinate (see _bound)
+
+
+def split_width(dim: int) -> int:
+    """Columns of ``split``: split value, axis-aligned box, oriented box in the first plane."""
+    return 1 + 2 * dim + 6
+
+
+def block_capacity(capacity: int, node_capacity: int) -> int:
+    """Blocks that can never run out: every non-empty leaf holds at most one partly filled block
+    and leaves are at most half the nodes, so ``leaves + points / LEAF_SIZE`` bounds the blocks."""
+    return node_capacity // 2 + capacity // LEAF_SIZE + 64
 
 
 def new_tree(capacity: int, dim: int):
-    """Empty tree arrays for ``capacity`` points of dimension ``dim``."""
+    """Empty tree arrays ``(coords, bxy, bid, nodes, split, state)`` for ``capacity`` points."""
     capacity = max(int(capacity), 16)
-    coords = np.zeros((capacity, dim))
-    nxt = np.full(capacity, -1, dtype=np.int32)
     node_capacity = max(capacity // 2, 64)
-    nodes = np.full((node_capacity, 7), -1, dtype=np.int32)
-    nodes[0, COUNT] = 0
-    nodes[0, FLAGS] = 1  # SAME: see _new_leaf
-    split = np.zeros((node_capacity, 1 + 2 * dim))
-    split[0, 1:1 + dim] = np.inf
-    split[0, 1 + dim:] = -np.inf
-    state = np.array([0, 1, 0, 48], dtype=np.int64)
-    return coords, nxt, nodes, split, state
+    blocks = block_capacity(capacity, node_capacity)
+    coords = np.zeros((capacity, dim))
+    bxy = np.zeros((blocks, LEAF_SIZE, dim))
+    bid = np.zeros((blocks, LEAF_SIZE + 1), dtype=np.int32)
+    nodes = np.zeros((node_capacity, 7), dtype=np.int32)
+    split = np.zeros((node_capacity, split_width(dim)))
+    state = np.array([0, 1, 0, 48, 0, -1], dtype=np.int64)
+    _new_leaf(nodes, split, 0, dim)
+    return coords, bxy, bid, nodes, split, state
+
+
+def grown(tree, capacity: int, node_capacity: int):
+    """The same tree in arrays with room for ``capacity`` points and ``node_capacity`` nodes.
+
+    New rows are zeros from ``np.zeros`` (pages the process touches only when it fills them), and
+    only the rows in use are copied, so reserved room costs address space, not resident memory.
+    """
+    coords, bxy, bid, nodes, split, state = tree
+    n, n_nodes, n_blocks = int(state[N_POINTS]), int(state[N_NODES]), int(state[N_BLOCKS])
+    capacity = max(capacity, coords.shape[0])
+    node_capacity = max(node_capacity, nodes.shape[0])
+    blocks = max(block_capacity(capacity, node_capacity), bxy.shape[0])
+    return (_copy_rows(coords, capacity, n), _copy_rows(bxy, blocks, n_blocks),
+            _copy_rows(bid, blocks, n_blocks), _copy_rows(nodes, node_capacity, n_nodes),
+            _copy_rows(split, node_capacity, n_nodes), state)
+
+
+def _copy_rows(array, rows, used):
+    if rows == array.shape[0]:
+        return array
+    out = np.zeros((rows,) + array.shape[1:], dtype=array.dtype)
+    out[:used] = array[:used]
+    return out
+
+
+# ----------------------------------------------------------------------------- boxes
+@njit(cache=True, inline="always")
+def _plane(point):
+    """A point's coordinates in its first plane: ``(p0, p1)``, or ``(p0, 0)`` in one dimension."""
+    return point[0], point[min(1, point.shape[0] - 1)] * (point.shape[0] > 1)
 
 
 @njit(cache=True, inline="always")
 def _widen(split, node, point_coords):
-    """Grow a node's bounding box to hold one point."""
+    """Grow a node's boxes to hold one point."""
     dim = point_coords.shape[0]
     for c in range(dim):
         v = point_coords[c]
@@ -64,11 +126,28 @@ def _widen(split, node, point_coords):
             split[node, 1 + c] = v
         if v > split[node, 1 + dim + c]:
             split[node, 1 + dim + c] = v
+    r = 1 + 2 * dim
+    x, y = _plane(point_coords)
+    cos, sin = split[node, r], split[node, r + 1]
+    u = cos * x + sin * y
+    w = cos * y - sin * x
+    if u < split[node, r + 2]:
+        split[node, r + 2] = u
+    if w < split[node, r + 3]:
+        split[node, r + 3] = w
+    if u > split[node, r + 4]:
+        split[node, r + 4] = u
+    if w > split[node, r + 5]:
+        split[node, r + 5] = w
 
 
 @njit(cache=True, inline="always")
-def _box_distance(split, node, query):
-    """Squared distance from ``query`` to the bounding box of node ``node``."""
+def _box_bound(split, node, query):
+    """The squared distance from ``query`` to the axis-aligned box of the points below ``node``.
+
+    Exact in floating point: a rounded difference to the box cannot exceed the rounded difference
+    to a point inside it, so the bound never exceeds a point's computed squared distance.
+    """
     dim = query.shape[0]
     d2 = 0.0
     for c in range(dim):
@@ -82,7 +161,97 @@ def _box_distance(split, node, query):
 
 
 @njit(cache=True, inline="always")
-def _new_leaf(nodes, split, node):
+def _oriented_bound(split, node, query):
+    """A lower bound on the squared distance from ``query`` to the oriented box of ``node``.
+
+    Rotating the query rounds; the gaps shrink by ``_ROUNDING`` per unit of coordinate, orders of
+    magnitude more than the rounding, so the bound never exceeds a point's computed squared
+    distance and the search stays exact.
+    """
+    r = 1 + 2 * query.shape[0]
+    cos, sin = split[node, r], split[node, r + 1]
+    u_lo, w_lo, u_hi, w_hi = split[node, r + 2], split[node, r + 3], split[node, r + 4], split[node, r + 5]
+    x, y = _plane(query)
+    u = cos * x + sin * y
+    w = cos * y - sin * x
+    slack = _ROUNDING * (1.0 + abs(x) + abs(y) + abs(u_lo) + abs(w_lo) + abs(u_hi) + abs(w_hi))
+    d2 = 0.0
+    gap = max(u_lo - u, u - u_hi) - slack
+    if gap > 0.0:
+        d2 += gap * gap
+    gap = max(w_lo - w, w - w_hi) - slack
+    if gap > 0.0:
+        d2 += gap * gap
+    return d2
+
+
+@njit(cache=True, inline="always")
+def _bound(split, node, query):
+    """A lower bound on the squared distance from ``query`` to any point below ``node``: the
+    distance to its axis-aligned box or to its oriented box, whichever is larger."""
+    return max(_box_bound(split, node, query), _oriented_bound(split, node, query))
+
+
+@njit(cache=True)
+def _orient(split, node, points, dim_split, value, side):
+    """Align a node's oriented box with the principal axes of its points and fit it to them.
+
+    The node's points are the rows of ``points`` on ``side`` of the split (``side`` is whether
+    ``points[j, dim_split] < value``). The axes come from the 2 x 2 covariance in closed form.
+    """
+    r = 1 + 2 * points.shape[1]
+    m = 0
+    mx = 0.0
+    my = 0.0
+    for j in range(points.shape[0]):
+        if (points[j, dim_split] < value) == side:
+            x, y = _plane(points[j])
+            mx += x
+            my += y
+            m += 1
+    mx /= max(m, 1)
+    my /= max(m, 1)
+    sxx = 0.0
+    syy = 0.0
+    sxy = 0.0
+    for j in range(points.shape[0]):
+        if (points[j, dim_split] < value) == side:
+            x, y = _plane(points[j])
+            sxx += (x - mx) * (x - mx)
+            syy += (y - my) * (y - my)
+            sxy += (x - mx) * (y - my)
+    # The major axis is at angle t with tan(2t) = 2 sxy / (sxx - syy): half-angle formulas.
+    a, b = sxx - syy, 2.0 * sxy
+    h = np.hypot(a, b)
+    cos, sin = 1.0, 0.0
+    if h > 0.0:
+        cos = np.sqrt(0.5 * (1.0 + a / h))
+        sin = np.sqrt(max(0.5 * (1.0 - a / h), 0.0))
+        if b < 0.0:
+            sin = -sin
+    split[node, r] = cos
+    split[node, r + 1] = sin
+    split[node, r + 2] = np.inf
+    split[node, r + 3] = np.inf
+    split[node, r + 4] = -np.inf
+    split[node, r + 5] = -np.inf
+
+
+# ----------------------------------------------------------------------------- blocks and leaves
+@njit(cache=True, inline="always")
+def _take_block(bid, state):
+    block = state[FREE]
+    if block != -1:
+        state[FREE] = bid[block, NEXT]
+    else:
+        block = state[N_BLOCKS]
+        state[N_BLOCKS] += 1
+    bid[block, NEXT] = -1
+    return block
+
+
+@njit(cache=True, inline="always")
+def _new_leaf(nodes, split, node, dim):
     nodes[node, DIM] = -1
     nodes[node, LEFT] = -1
     nodes[node, RIGHT] = -1
@@ -90,75 +259,104 @@ def _new_leaf(nodes, split, node):
     nodes[node, COUNT] = 0
     nodes[node, TAIL] = -1
     nodes[node, FLAGS] = SAME  # no points yet: trivially all identical; _append keeps it true
-    dim = (split.shape[1] - 1) // 2
     for c in range(dim):
         split[node, 1 + c] = np.inf
         split[node, 1 + dim + c] = -np.inf
+    r = 1 + 2 * dim
+    split[node, r] = 1.0
+    split[node, r + 1] = 0.0
+    split[node, r + 2] = np.inf
+    split[node, r + 3] = np.inf
+    split[node, r + 4] = -np.inf
+    split[node, r + 5] = -np.inf
 
 
 @njit(cache=True, inline="always")
-def _append(coords, nxt, nodes, split, node, point):
-    """Put ``point`` at the end of a leaf's list, keeping its flags and box true."""
-    _widen(split, node, coords[point])
-    nxt[point] = -1
+def _append(bxy, bid, nodes, split, state, node, point, point_coords):
+    """Put point ``point`` (coordinates ``point_coords``) at the end of a leaf, keeping its flags
+    and boxes true."""
+    _widen(split, node, point_coords)
+    count = nodes[node, COUNT]
+    slot = count % LEAF_SIZE
     tail = nodes[node, TAIL]
-    if tail == -1:
-        nodes[node, HEAD] = point
-    else:
-        nxt[tail] = point
-        if point < tail:
+    if count > 0:
+        if point < bid[tail, (count - 1) % LEAF_SIZE]:
             nodes[node, FLAGS] |= UNSORTED
         if nodes[node, FLAGS] & SAME:
             head = nodes[node, HEAD]
-            for c in range(coords.shape[1]):
-                if coords[point, c] != coords[head, c]:
+            for c in range(point_coords.shape[0]):
+                if point_coords[c] != bxy[head, 0, c]:
                     nodes[node, FLAGS] &= ~SAME
                     break
-    nodes[node, TAIL] = point
-    nodes[node, COUNT] += 1
+    if count == 0:
+        tail = _take_block(bid, state)
+        nodes[node, HEAD] = tail
+        nodes[node, TAIL] = tail
+    elif slot == 0:
+        block = _take_block(bid, state)
+        bid[tail, NEXT] = block
+        tail = block
+        nodes[node, TAIL] = tail
+    for c in range(point_coords.shape[0]):
+        bxy[tail, slot, c] = point_coords[c]
+    bid[tail, slot] = point
+    nodes[node, COUNT] = count + 1
 
 
 @njit(cache=True)
-def _split_leaf(coords, nxt, nodes, split, state, node):
+def _split_leaf(bxy, bid, nodes, split, state, node):
     """Split a full leaf at the median of its widest dimension; give up on duplicate points."""
     count = nodes[node, COUNT]
     if state[N_NODES] + 2 > nodes.shape[0]:
         return  # out of node space: the caller grows the arrays and the next insert splits
-    dim = coords.shape[1]
+    dim = bxy.shape[2]
     members = np.empty(count, dtype=np.int64)
-    i = nodes[node, HEAD]
+    points = np.empty((count, dim))  # from the blocks: no reads scattered over ``coords``
+    block = nodes[node, HEAD]
     for j in range(count):
-        members[j] = i
-        i = nxt[i]
+        slot = j % LEAF_SIZE
+        members[j] = bid[block, slot]
+        for c in range(dim):
+            points[j, c] = bxy[block, slot, c]
+        if slot == LEAF_SIZE - 1:
+            block = bid[block, NEXT]
     best_dim = -1
     best_spread = 0.0
     for c in range(dim):
-        lo = coords[members[0], c]
+        lo = points[0, c]
         hi = lo
         for j in range(1, count):
-            v = coords[members[j], c]
-            lo = min(lo, v)
-            hi = max(hi, v)
+            lo = min(lo, points[j, c])
+            hi = max(hi, points[j, c])
         if hi - lo > best_spread:
             best_spread = hi - lo
             best_dim = c
     if best_dim < 0:
         return  # all points equal (SAME): keep one large leaf, read k of it per query
-    values = np.sort(coords[members, best_dim])
+    values = np.sort(points[:, best_dim])
     value = values[count // 2]
     if value == values[0]:
         for j in range(count):
             if values[j] > values[0]:
                 value = values[j]
                 break
+    # Free the leaf's blocks before its children take theirs (block_capacity counts on it).
+    block = nodes[node, HEAD]
+    while block != -1:
+        following = bid[block, NEXT]
+        bid[block, NEXT] = state[FREE]
+        state[FREE] = block
+        block = following
     left = state[N_NODES]
     right = left + 1
     state[N_NODES] += 2
-    _new_leaf(nodes, split, left)
-    _new_leaf(nodes, split, right)
+    _new_leaf(nodes, split, left, dim)
+    _new_leaf(nodes, split, right, dim)
+    _orient(split, left, points, best_dim, value, True)
+    _orient(split, right, points, best_dim, value, False)
     for j in range(count):
-        p = members[j]
-        _append(coords, nxt, nodes, split, left if coords[p, best_dim] < value else right, p)
+        child = left if points[j, best_dim] < value else right
+        _append(bxy, bid, nodes, split, state, child, members[j], points[j])
     nodes[node, DIM] = best_dim
     nodes[node, LEFT] = left
     nodes[node, RIGHT] = right
@@ -170,7 +368,7 @@ def _split_leaf(coords, nxt, nodes, split, state, node):
 
 
 @njit(cache=True)
-def _descend_and_add(coords, nxt, nodes, split, state, point):
+def _descend_and_add(coords, bxy, bid, nodes, split, state, point):
     node = 0
     depth = 0
     while nodes[node, LEFT] != -1:
@@ -181,7 +379,7 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
             node = nodes[node, RIGHT]
         depth += 1
     was_same = nodes[node, FLAGS] & SAME
-    _append(coords, nxt, nodes, split, node, point)
+    _append(bxy, bid, nodes, split, state, node, point, coords[point])
     count = nodes[node, COUNT]
     same = nodes[node, FLAGS] & SAME
     # Split a full leaf, unless its points are all identical; a leaf of duplicates splits as soon
@@ -189,7 +387,7 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
     # node space, which the caller then grows).
     full = count == LEAF_SIZE or (count > LEAF_SIZE and ((count & (count - 1)) == 0 or was_same))
     if full and not same:
-        _split_leaf(coords, nxt, nodes, split, state, node)
+        _split_leaf(bxy, bid, nodes, split, state, node)
         if nodes[node, LEFT] != -1:
             depth += 1
     if depth > state[MAX_DEPTH]:
@@ -197,28 +395,32 @@ def _descend_and_add(coords, nxt, nodes, split, state, point):
 
 
 @njit(cache=True)
-def _rebuild(coords, nxt, nodes, split, state):
+def _rebuild(coords, bxy, bid, nodes, split, state):
     """Re-insert every point in a scrambled order; restores O(log n) depth after sorted input."""
     n = state[N_POINTS]
-    _new_leaf(nodes, split, 0)
+    _new_leaf(nodes, split, 0, coords.shape[1])
     state[N_NODES] = 1
     state[MAX_DEPTH] = 0
+    state[N_BLOCKS] = 0
+    state[FREE] = -1
     for j in range(n):
-        _descend_and_add(coords, nxt, nodes, split, state, (j * _SCRAMBLE) % n)
+        _descend_and_add(coords, bxy, bid, nodes, split, state, (j * _SCRAMBLE) % n)
 
 
 @njit(cache=True)
-def insert(coords, nxt, nodes, split, state, point):
+def insert(tree, point):
     """Add point ``point`` (its row of ``coords`` must be filled, ``point == n``) to the tree."""
-    _descend_and_add(coords, nxt, nodes, split, state, point)
+    coords, bxy, bid, nodes, split, state = tree
+    _descend_and_add(coords, bxy, bid, nodes, split, state, point)
     state[N_POINTS] = point + 1
     if state[MAX_DEPTH] > state[REBUILD_DEPTH]:
-        _rebuild(coords, nxt, nodes, split, state)
+        _rebuild(coords, bxy, bid, nodes, split, state)
         # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
         limit = max(48, 4 * int(np.log2(state[N_POINTS] + 1)) + 16, state[MAX_DEPTH] + 8)
         state[REBUILD_DEPTH] = min(limit, STACK_SIZE // 2 - 4)  # knn pushes two nodes a level
 
 
+# ----------------------------------------------------------------------------- queries
 def new_stack(dim: int):
     """Work arrays for ``knn``: node indices and, per entry, the squared distance from the query
     to the node's box (column 0; the other columns are spare)."""
@@ -226,18 +428,19 @@ def new_stack(dim: int):
 
 
 @njit(cache=True)
-def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_box, best_d2, best_i):
+def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
     """The k nearest active points to ``query``: fills ``best_d2``/``best_i`` sorted, returns how many.
 
     ``active[i] == 0`` hides point i. Ties in distance go to the smaller index. A subtree is
-    skipped when the distance from the query to the bounding box of its points exceeds the k-th
-    best distance. Boxes of points, not cells of space: a goal outside the workspace would
-    otherwise reach every cell along the workspace's edge (about sqrt(n) of them).
+    skipped when its bound (``_bound``: the distance from the query to the boxes of its points)
+    exceeds the k-th best distance. Boxes of points, not cells of space: a goal outside the
+    workspace would otherwise reach every cell along the workspace's edge.
     """
+    coords, bxy, bid, nodes, split, state = tree
     dim = coords.shape[1]
     found = 0
     stack_node[0] = 0
-    stack_box[0, 0] = _box_distance(split, 0, query)
+    stack_box[0, 0] = _bound(split, 0, query)
     top = 1
     while top > 0:
         top -= 1
@@ -247,8 +450,8 @@ def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_box, best
         while nodes[node, LEFT] != -1:
             left = nodes[node, LEFT]
             right = nodes[node, RIGHT]
-            d_left = _box_distance(split, left, query)
-            d_right = _box_distance(split, right, query)
+            d_left = _bound(split, left, query)
+            d_right = _bound(split, right, query)
             if d_left <= d_right:
                 near, far, d_near, d_far = left, right, d_left, d_right
             else:
@@ -265,34 +468,43 @@ def knn(coords, active, nxt, nodes, split, query, k, stack_node, stack_box, best
             continue
         # In a leaf of identical points listed in index order, only the first k active can win.
         budget = k if nodes[node, FLAGS] == SAME else -1
-        p = nodes[node, HEAD]
-        while p != -1 and budget != 0:
-            if active[p]:
-                budget -= 1
+        block = nodes[node, HEAD]
+        left_in_leaf = nodes[node, COUNT]
+        while block != -1 and budget != 0:
+            slots = min(left_in_leaf, LEAF_SIZE)
+            for j in range(slots):
+                p = bid[block, j]
+                if not active[p]:
+                    continue
                 d2 = 0.0
                 for c in range(dim):
-                    delta = coords[p, c] - query[c]
+                    delta = bxy[block, j, c] - query[c]
                     d2 += delta * delta
                 if found < k or d2 < best_d2[k - 1] or (d2 == best_d2[k - 1] and p < best_i[k - 1]):
-                    j = found if found < k else k - 1
-                    while j > 0 and (best_d2[j - 1] > d2 or (best_d2[j - 1] == d2 and best_i[j - 1] > p)):
-                        best_d2[j] = best_d2[j - 1]
-                        best_i[j] = best_i[j - 1]
-                        j -= 1
-                    best_d2[j] = d2
-                    best_i[j] = p
+                    i = found if found < k else k - 1
+                    while i > 0 and (best_d2[i - 1] > d2 or (best_d2[i - 1] == d2 and best_i[i - 1] > p)):
+                        best_d2[i] = best_d2[i - 1]
+                        best_i[i] = best_i[i - 1]
+                        i -= 1
+                    best_d2[i] = d2
+                    best_i[i] = p
                     if found < k:
                         found += 1
-            p = nxt[p]
+                budget -= 1
+                if budget == 0:
+                    break
+            left_in_leaf -= slots
+            block = bid[block, NEXT]
     return found
 
 
 @njit(cache=True)
-def within(coords, active, nxt, nodes, split, query, radius, stack_node, out):
+def within(tree, active, query, radius, stack_node, out):
     """Indices of active points within ``radius`` of ``query`` into ``out``; returns how many.
 
-    Stops when ``out`` is full.
+    Stops when ``out`` is full. Subtrees are skipped by their bound, as in ``knn``.
     """
+    coords, bxy, bid, nodes, split, state = tree
     dim = coords.shape[1]
     r2 = radius * radius
     count = 0
@@ -301,29 +513,29 @@ def within(coords, active, nxt, nodes, split, query, radius, stack_node, out):
     while top > 0:
         top -= 1
         node = stack_node[top]
-        while nodes[node, LEFT] != -1:
-            diff = query[nodes[node, DIM]] - split[node, 0]
-            if diff < 0.0:
-                near = nodes[node, LEFT]
-                far = nodes[node, RIGHT]
-            else:
-                near = nodes[node, RIGHT]
-                far = nodes[node, LEFT]
-            if diff * diff <= r2:
-                stack_node[top] = far
-                top += 1
-            node = near
-        p = nodes[node, HEAD]
-        while p != -1:
-            if active[p]:
-                d2 = 0.0
-                for c in range(dim):
-                    delta = coords[p, c] - query[c]
-                    d2 += delta * delta
-                if d2 <= r2:
-                    if count == out.shape[0]:
-                        return count
-                    out[count] = p
-                    count += 1
-            p = nxt[p]
+        if _bound(split, node, query) > r2:
+            continue
+        if nodes[node, LEFT] != -1:
+            stack_node[top] = nodes[node, RIGHT]
+            stack_node[top + 1] = nodes[node, LEFT]
+            top += 2
+            continue
+        block = nodes[node, HEAD]
+        left_in_leaf = nodes[node, COUNT]
+        while block != -1:
+            slots = min(left_in_leaf, LEAF_SIZE)
+            for j in range(slots):
+                p = bid[block, j]
+                if active[p]:
+                    d2 = 0.0
+                    for c in range(dim):
+                        delta = bxy[block, j, c] - query[c]
+                        d2 += delta * delta
+                    if d2 <= r2:
+                        if count == out.shape[0]:
+                            return count
+                        out[count] = p
+                        count += 1
+            left_in_leaf -= slots
+            block = bid[block, NEXT]
     return count

@@ -2,8 +2,8 @@
 
 For a goal ``x_g`` (m,) it takes the k stored samples whose position is nearest and returns the
 weighted mean of their commands. Samples arrive one at a time (``partial_fit``); the index is the
-incremental k-d tree of ``kt.kdtree``, so insertion and prediction cost the same at 10^3 and 10^6
-samples.
+incremental k-d tree of ``kt.kdtree``, so insertion and prediction walk a few tree paths instead
+of every sample (``make bench`` gives the cost at 10^3 to 10^6 samples).
 
 Weights: ``"distance"`` is inverse distance, ``w_i = s_i / |x_i - x_g|`` (scikit-learn's
 convention: if some neighbours sit exactly at the goal, only they count); ``"uniform"`` is
@@ -53,38 +53,36 @@ def weighted_command(q_store, group, group_weights, best_d2, best_i, found, dist
 
 
 @njit(cache=True)
-def predict_one(q_store, coords, group, active, nxt, nodes, split, goal, k, distance_weighted,
-                group_weights, stack_node, stack_bound, best_d2, best_i, out):
+def predict_one(q_store, tree, group, active, goal, k, distance_weighted, group_weights,
+                stack_node, stack_bound, best_d2, best_i, out):
     """Weighted k-NN prediction for one goal into ``out`` (d,); returns the neighbours used."""
-    found = kdtree.knn(coords, active, nxt, nodes, split, goal, k, stack_node, stack_bound,
-                       best_d2, best_i)
+    found = kdtree.knn(tree, active, goal, k, stack_node, stack_bound, best_d2, best_i)
     if found > 0:
         weighted_command(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, out)
     return found
 
 
 @njit(cache=True)
-def predict_many(q_store, coords, group, active, nxt, nodes, split, goals, k, distance_weighted,
-                 group_weights, out):
+def predict_many(q_store, tree, group, active, goals, k, distance_weighted, group_weights, out):
     stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
+    stack_bound = np.empty((kdtree.STACK_SIZE, goals.shape[1] + 1))
     best_d2 = np.empty(k)
     best_i = np.empty(k, dtype=np.int64)
     for r in range(goals.shape[0]):
-        predict_one(q_store, coords, group, active, nxt, nodes, split, goals[r], k,
-                    distance_weighted, group_weights, stack_node, stack_bound, best_d2, best_i,
-                    out[r])
+        predict_one(q_store, tree, group, active, goals[r], k, distance_weighted, group_weights,
+                    stack_node, stack_bound, best_d2, best_i, out[r])
 
 
 @njit(cache=True)
-def insert_many(q_store, coords, group, active, nxt, nodes, split, state, q, x, group_id):
+def insert_many(q_store, tree, group, active, q, x, group_id):
+    coords, state = tree[0], tree[5]
     n = state[kdtree.N_POINTS]
     for r in range(q.shape[0]):
         q_store[n + r] = q[r]
         coords[n + r] = x[r]
         group[n + r] = group_id
         active[n + r] = 1
-        kdtree.insert(coords, nxt, nodes, split, state, n + r)
+        kdtree.insert(tree, n + r)
 
 
 class NearestNeighbourInverse:
@@ -115,8 +113,7 @@ class NearestNeighbourInverse:
     # -- storage -------------------------------------------------------------------------------
     def _allocate(self, d: int, m: int) -> None:
         self._d, self._m = d, m
-        self.coords_, self.nxt_, self.nodes_, self.split_, self.state_ = kdtree.new_tree(
-            self.capacity, m)
+        self.tree_ = kdtree.new_tree(self.capacity, m)
         capacity = self.coords_.shape[0]
         self.q_ = np.zeros((capacity, d))
         self.group_ = np.zeros(capacity, dtype=np.int8)
@@ -128,17 +125,24 @@ class NearestNeighbourInverse:
         n = self.n_stored
         capacity = self.q_.shape[0]
         if n + n_more > capacity:
-            new = max(2 * capacity, n + n_more)
-            self.q_ = _grown(self.q_, new)
-            self.coords_ = _grown(self.coords_, new)
-            self.nxt_ = _grown(self.nxt_, new, fill=-1)
-            self.group_ = _grown(self.group_, new)
-            self.active_ = _grown(self.active_, new)
+            capacity = max(2 * capacity, n + n_more)
+            self.q_ = _grown(self.q_, capacity)
+            self.group_ = _grown(self.group_, capacity)
+            self.active_ = _grown(self.active_, capacity)
+        node_capacity = self.tree_[3].shape[0]
         nodes_needed = int(self.state_[kdtree.N_NODES]) + n_more // 2 + 64
-        if nodes_needed > self.nodes_.shape[0]:
-            new = max(2 * self.nodes_.shape[0], nodes_needed)
-            self.nodes_ = _grown(self.nodes_, new, fill=-1)
-            self.split_ = _grown(self.split_, new)
+        if nodes_needed > node_capacity:
+            node_capacity = max(2 * node_capacity, nodes_needed)
+        self.tree_ = kdtree.grown(self.tree_, capacity, node_capacity)
+
+    @property
+    def coords_(self) -> np.ndarray:
+        """Stored positions (capacity, m), rows ``0..n_stored-1`` in use."""
+        return self.tree_[0]
+
+    @property
+    def state_(self) -> np.ndarray:
+        return self.tree_[5]
 
     @property
     def n_stored(self) -> int:
@@ -180,8 +184,7 @@ class NearestNeighbourInverse:
         if q.shape[0] == 0:
             return self
         self.reserve(q.shape[0])
-        insert_many(self.q_, self.coords_, self.group_, self.active_, self.nxt_, self.nodes_,
-                    self.split_, self.state_, q, x, group)
+        insert_many(self.q_, self.tree_, self.group_, self.active_, q, x, group)
         return self
 
     def fit(self, q, x):
@@ -210,8 +213,8 @@ class NearestNeighbourInverse:
         if not np.all(np.isfinite(x)):
             raise ValueError("goals must be finite (no NaN or inf)")
         out = np.empty((x.shape[0], self._d))
-        predict_many(self.q_, self.coords_, self.group_, self.active_, self.nxt_, self.nodes_,
-                     self.split_, x, self.k, self.weights == "distance", self.group_weights_, out)
+        predict_many(self.q_, self.tree_, self.group_, self.active_, x, self.k,
+                     self.weights == "distance", self.group_weights_, out)
         return out
 
     def samples(self, active_only: bool = True):
@@ -223,8 +226,8 @@ class NearestNeighbourInverse:
         return self.q_[:n][keep], self.coords_[:n][keep], self.group_[:n][keep]
 
 
-def _grown(array: np.ndarray, rows: int, fill=0) -> np.ndarray:
-    grown = np.full((rows,) + array.shape[1:], fill, dtype=array.dtype)
+def _grown(array: np.ndarray, rows: int) -> np.ndarray:
+    grown = np.zeros((rows,) + array.shape[1:], dtype=array.dtype)
     grown[: array.shape[0]] = array
     return grown
 

@@ -169,8 +169,14 @@ def fill(explorer, n: int, deadline: float) -> bool:
 
 
 def model_nbytes(model) -> int:
-    names = ("q_", "coords_", "nxt_", "nodes_", "split_", "group_", "active_")
-    return int(sum(getattr(model, name).nbytes for name in names if hasattr(model, name)))
+    """Bytes of the arrays in use: the tree's rows up to its counts, and the per-sample arrays."""
+    from kt import kdtree
+
+    coords, bxy, bid, nodes, split, state = model.tree_
+    n, n_nodes, n_blocks = (int(state[i]) for i in (kdtree.N_POINTS, kdtree.N_NODES, kdtree.N_BLOCKS))
+    rows = [(coords, n), (bxy, n_blocks), (bid, n_blocks), (nodes, n_nodes), (split, n_nodes),
+            (model.q_, n), (model.group_, n), (model.active_, n)]
+    return int(sum(array[:used].nbytes for array, used in rows))
 
 
 # ----------------------------------------------------------------------------- references
@@ -511,7 +517,7 @@ def build_table(results, args) -> list[str]:
             spread_text=f"RSS before build {fmt(mem['rss_before_mb'], 'MB')} (peak so far "
                         f"{fmt(mem['peak_before_mb'], 'MB')}), after {fmt(mem['rss_after_mb'], 'MB')}",
             goal_text="(total incl. interpreter)", verdict_text=verdict(mem["peak_mb"], GOALS["memory_mb"] if judged else None))
-        add("memory: model arrays (q_, coords_, nxt_, nodes_, split_, group_, active_)", median=mem["model_mb"],
+        add("memory: model arrays in use (tree, q_, group_, active_)", median=mem["model_mb"],
             unit="MB")
     for item in results.get("runs", []):
         s = summary(item["seconds"])

@@ -110,9 +110,8 @@ def tree_knn(model, query, k):
     """``kdtree.knn`` on the model's arrays: (indices, squared distances) nearest first."""
     stack_node, stack_bound = kdtree.new_stack(model.coords_.shape[1])
     best_d2, best_i = np.empty(k), np.empty(k, dtype=np.int64)
-    found = kdtree.knn(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
-                       np.ascontiguousarray(query, dtype=float), k, stack_node, stack_bound,
-                       best_d2, best_i)
+    found = kdtree.knn(model.tree_, model.active_, np.ascontiguousarray(query, dtype=float), k,
+                       stack_node, stack_bound, best_d2, best_i)
     return best_i[:found].copy(), best_d2[:found].copy()
 
 
@@ -142,7 +141,61 @@ def assert_knn_matches_brute_force(model, points, active, queries, ks):
 
 def tree_within(model, query, radius):
     out = np.empty(model.n_stored, dtype=np.int64)
-    count = kdtree.within(model.coords_, model.active_, model.nxt_, model.nodes_, model.split_,
-                          np.ascontiguousarray(query, dtype=float), radius,
-                          np.empty(kdtree.STACK_SIZE, dtype=np.int64), out)
+    count = kdtree.within(model.tree_, model.active_, np.ascontiguousarray(query, dtype=float),
+                          radius, np.empty(kdtree.STACK_SIZE, dtype=np.int64), out)
     return np.sort(out[:count])
+
+
+def assert_tree_invariants(model):
+    """The k-d tree's structure is what ``kt.kdtree`` says it is.
+
+    Every stored point sits in exactly one leaf, in a block slot that holds its coordinates; a
+    leaf's count matches its blocks; every block is in one leaf or on the free list; each node's
+    axis-aligned box holds the points below it and its oriented box holds their projections.
+    """
+    coords, bxy, bid, nodes, split, state = model.tree_
+    n, n_blocks = int(state[kdtree.N_POINTS]), int(state[kdtree.N_BLOCKS])
+    dim = coords.shape[1]
+    r = 1 + 2 * dim
+    seen = np.zeros(n, dtype=int)
+    block_owner = np.full(n_blocks, -1)
+
+    def points_below(node):
+        if nodes[node, kdtree.LEFT] == -1:
+            block, count, found = nodes[node, kdtree.HEAD], nodes[node, kdtree.COUNT], []
+            for j in range(count):
+                if j % kdtree.LEAF_SIZE == 0:
+                    assert block_owner[block] == -1, "a block in two leaves"
+                    block_owner[block] = node
+                p = bid[block, j % kdtree.LEAF_SIZE]
+                np.testing.assert_array_equal(bxy[block, j % kdtree.LEAF_SIZE], coords[p])
+                found.append(p)
+                if j % kdtree.LEAF_SIZE == kdtree.LEAF_SIZE - 1 and j < count - 1:
+                    block = bid[block, kdtree.NEXT]
+            assert count == 0 or block == nodes[node, kdtree.TAIL]
+            below = np.array(found, dtype=int)
+        else:
+            below = np.concatenate([points_below(nodes[node, kdtree.LEFT]),
+                                    points_below(nodes[node, kdtree.RIGHT])])
+        if below.size:
+            pts = coords[below]
+            assert np.all(split[node, 1:1 + dim] <= pts.min(axis=0))
+            assert np.all(split[node, 1 + dim:r] >= pts.max(axis=0))
+            cos, sin = split[node, r], split[node, r + 1]
+            assert abs(cos * cos + sin * sin - 1.0) < 1e-12
+            x, y = pts[:, 0], (pts[:, 1] if dim > 1 else np.zeros(len(pts)))
+            u, w = cos * x + sin * y, cos * y - sin * x
+            assert np.all(split[node, r + 2] <= u) and np.all(split[node, r + 4] >= u)
+            assert np.all(split[node, r + 3] <= w) and np.all(split[node, r + 5] >= w)
+        return below
+
+    seen_points = points_below(0)
+    np.add.at(seen, seen_points, 1)
+    assert np.all(seen == 1), "a point missing from the leaves, or in two of them"
+    free = int(state[kdtree.FREE])
+    while free != -1:
+        assert block_owner[free] == -1, "a block both free and in a leaf"
+        block_owner[free] = -2
+        free = bid[free, kdtree.NEXT]
+    assert np.all(block_owner != -1), "a block lost: neither in a leaf nor free"
+    assert n_blocks <= bxy.shape[0] and state[kdtree.N_NODES] <= nodes.shape[0]

@@ -10,6 +10,7 @@ from kt import kdtree
 from kt.models import OWN, TRANSFERRED, NearestNeighbourInverse
 from strategies import (
     assert_knn_matches_brute_force,
+    assert_tree_invariants,
     filled,
     squared_distances,
     tree_knn,
@@ -79,6 +80,42 @@ def test_knn_stays_exact_while_the_arrays_grow():
         points = np.vstack([points, batch])
         assert_knn_matches_brute_force(model, points, np.ones(len(points)),
                                        rng.normal(size=(10, 2)), [1, 6])
+
+
+def test_knn_on_arcs_of_clipped_samples_with_far_goals():
+    """Clipping to a joint limit puts many samples exactly on an arc; a goal outside the workspace
+    has its neighbours there, and a goal at the arc's centre is at one distance from all of them
+    (ties the oriented boxes must not break differently from brute force)."""
+    rng = np.random.default_rng(15)
+    angle = rng.uniform(-1.2, 1.4, size=2500)
+    inner = np.stack([0.3 * np.cos(angle), 0.3 * np.sin(angle)], axis=1)  # on a circle
+    outer = np.stack([1.1 * np.cos(angle), 1.1 * np.sin(angle)], axis=1)
+    band = rng.uniform(0.3, 1.1, size=(2500, 1)) * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    points = np.vstack([inner, outer, band])[rng.permutation(7500)]
+    model = filled(points)
+    assert_tree_invariants(model)
+    far = rng.uniform(-2.0, 2.0, size=(40, 2))
+    queries = np.vstack([far, np.zeros((1, 2)), [[0.0, 1e-9]], points[:5] * 1.5])
+    assert_knn_matches_brute_force(model, points, np.ones(len(points)), queries, [1, 3, 20])
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_tree_structure_after_growth_duplicates_retirement_and_rebuild(dim):
+    rng = np.random.default_rng(16 + dim)
+    t = 5.0 + np.linspace(0.0, 1.0, 3000)[:, None]  # beyond the rest: one path deepens
+    batches = [rng.normal(size=(700, dim)), np.tile(rng.normal(size=(1, dim)), (100, 1)),
+               rng.integers(0, 3, size=(400, dim)).astype(float), t * np.ones((1, dim))]
+    model = NearestNeighbourInverse(k=1, capacity=16)
+    for batch in batches:  # random, a pile of duplicates, a few distinct points, a sorted line
+        model.partial_fit(np.zeros((len(batch), 1)), batch)
+        assert_tree_invariants(model)
+    assert model.state_[kdtree.REBUILD_DEPTH] > 48, "the sorted line never triggered a rebuild"
+    points = np.vstack(batches)
+    model.retire(np.arange(0, len(points), 3))
+    active = np.ones(len(points))
+    active[::3] = 0
+    queries = np.vstack([rng.normal(size=(30, dim)), 4 * rng.normal(size=(10, dim))])
+    assert_knn_matches_brute_force(model, points, active, queries, [1, 3, 30])
 
 
 def test_within_equals_brute_force():

@@ -22,6 +22,7 @@ from strategies import (
     angles,
     arms,
     assert_knn_matches_brute_force,
+    assert_tree_invariants,
     filled,
     joint_configurations,
     point_clouds,
@@ -217,6 +218,7 @@ def test_inverse_model_on_duplicated_positions_averages_the_first_k_copies(seed,
 def test_knn_equals_brute_force(data, dim, k):
     points = data.draw(point_clouds(dim=dim))
     model = filled(points)
+    assert_tree_invariants(model)
     rng = np.random.default_rng(data.draw(seeds))
     active = np.ones(len(points))
     if data.draw(st.booleans()):
