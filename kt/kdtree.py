@@ -49,7 +49,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-LEAF_SIZE = 12  # points a leaf holds before it splits; slots per block
+LEAF_SIZE = 32  # points a leaf holds before it splits; slots per block (make bench: 12 to 48)
 STACK_SIZE = 256
 N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH, N_BLOCKS, FREE = 0, 1, 2, 3, 4, 5
 DIM, LEFT, RIGHT, HEAD, COUNT, TAIL, FLAGS = 0, 1, 2, 3, 4, 5, 6
@@ -78,8 +78,7 @@ def new_tree(capacity: int, dim: int):
     coords = np.zeros((capacity, dim))
     bxy = np.zeros((blocks, LEAF_SIZE, dim))
     bid = np.zeros((blocks, LEAF_SIZE + 1), dtype=np.int32)
-    nodes = np.zeros((node_capacity, 7), dtype=np.int32)
-    split = np.zeros((node_capacity, split_width(dim)))
+    nodes, split = _node_rows(node_capacity, dim)
     state = np.array([0, 1, 0, 48, 0, -1], dtype=np.int64)
     _new_leaf(nodes, split, 0, dim)
     return coords, bxy, bid, nodes, split, state
@@ -96,9 +95,30 @@ def grown(tree, capacity: int, node_capacity: int):
     capacity = max(capacity, coords.shape[0])
     node_capacity = max(node_capacity, nodes.shape[0])
     blocks = max(block_capacity(capacity, node_capacity), bxy.shape[0])
+    if node_capacity != nodes.shape[0]:
+        new_nodes, new_split = _node_rows(node_capacity, coords.shape[1])
+        new_nodes[:n_nodes] = nodes[:n_nodes]
+        new_split[:n_nodes] = split[:n_nodes]
+        nodes, split = new_nodes, new_split
     return (_copy_rows(coords, capacity, n), _copy_rows(bxy, blocks, n_blocks),
-            _copy_rows(bid, blocks, n_blocks), _copy_rows(nodes, node_capacity, n_nodes),
-            _copy_rows(split, node_capacity, n_nodes), state)
+            _copy_rows(bid, blocks, n_blocks), nodes, split, state)
+
+
+def _node_rows(node_capacity: int, dim: int):
+    """``nodes`` and ``split`` as two views of one buffer, a node's fields and boxes side by side.
+
+    A query reads a child's boxes and then, going down, the same child's links: in one row of
+    whole cache lines (128 bytes in two dimensions) that is one memory access, not two.
+    """
+    width = split_width(dim)
+    row = -(-(4 * 8 + 8 * width) // 64) * 64  # 7 int32 fields padded to 32 bytes, then the floats
+    buffer = np.zeros(node_capacity * row + 64, dtype=np.uint8)
+    start = -buffer.ctypes.data % 64  # rows on cache-line boundaries
+    nodes = np.ndarray((node_capacity, 7), dtype=np.int32, buffer=buffer, offset=start,
+                       strides=(row, 4))
+    split = np.ndarray((node_capacity, width), dtype=np.float64, buffer=buffer, offset=start + 32,
+                       strides=(row, 8))
+    return nodes, split
 
 
 def _copy_rows(array, rows, used):
@@ -161,20 +181,30 @@ def _box_bound(split, node, query):
 
 
 @njit(cache=True, inline="always")
-def _oriented_bound(split, node, query):
-    """A lower bound on the squared distance from ``query`` to the oriented box of ``node``.
+def _slack(split, query):
+    """How much the oriented gaps of every node shrink for ``query``: ``_ROUNDING`` times the
+    magnitudes involved (the query's, and at most four times the largest point's, which the
+    root's box bounds). Rotating rounds by a few units in the last place of these magnitudes,
+    orders of magnitude less, so an oriented bound never exceeds a point's computed squared
+    distance and the search stays exact."""
+    dim = query.shape[0]
+    x, y = _plane(query)
+    extent = 0.0
+    for c in range(min(dim, 2)):
+        extent += max(abs(split[0, 1 + c]), abs(split[0, 1 + dim + c]))
+    return _ROUNDING * (1.0 + abs(x) + abs(y) + 4.0 * extent)
 
-    Rotating the query rounds; the gaps shrink by ``_ROUNDING`` per unit of coordinate, orders of
-    magnitude more than the rounding, so the bound never exceeds a point's computed squared
-    distance and the search stays exact.
-    """
+
+@njit(cache=True, inline="always")
+def _oriented_bound(split, node, query, slack):
+    """A lower bound on the squared distance from ``query`` to the oriented box of ``node``, its
+    gaps shrunk by ``slack`` (``_slack``)."""
     r = 1 + 2 * query.shape[0]
     cos, sin = split[node, r], split[node, r + 1]
     u_lo, w_lo, u_hi, w_hi = split[node, r + 2], split[node, r + 3], split[node, r + 4], split[node, r + 5]
     x, y = _plane(query)
     u = cos * x + sin * y
     w = cos * y - sin * x
-    slack = _ROUNDING * (1.0 + abs(x) + abs(y) + abs(u_lo) + abs(w_lo) + abs(u_hi) + abs(w_hi))
     d2 = 0.0
     gap = max(u_lo - u, u - u_hi) - slack
     if gap > 0.0:
@@ -186,10 +216,26 @@ def _oriented_bound(split, node, query):
 
 
 @njit(cache=True, inline="always")
-def _bound(split, node, query):
+def _bound(split, node, query, slack):
     """A lower bound on the squared distance from ``query`` to any point below ``node``: the
     distance to its axis-aligned box or to its oriented box, whichever is larger."""
-    return max(_box_bound(split, node, query), _oriented_bound(split, node, query))
+    return max(_box_bound(split, node, query), _oriented_bound(split, node, query, slack))
+
+
+@njit(cache=True, inline="always")
+def _offer(best_d2, best_i, found, k, d2, p):
+    """Put point ``p`` at squared distance ``d2`` into the sorted k best if it belongs there (ties
+    to the smaller index); returns the new count."""
+    if found == k and (d2 > best_d2[k - 1] or (d2 == best_d2[k - 1] and p > best_i[k - 1])):
+        return found
+    i = found if found < k else k - 1
+    while i > 0 and (best_d2[i - 1] > d2 or (best_d2[i - 1] == d2 and best_i[i - 1] > p)):
+        best_d2[i] = best_d2[i - 1]
+        best_i[i] = best_i[i - 1]
+        i -= 1
+    best_d2[i] = d2
+    best_i[i] = p
+    return found + 1 if found < k else k
 
 
 @njit(cache=True)
@@ -438,9 +484,10 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
     """
     coords, bxy, bid, nodes, split, state = tree
     dim = coords.shape[1]
+    slack = _slack(split, query)
     found = 0
     stack_node[0] = 0
-    stack_box[0, 0] = _bound(split, 0, query)
+    stack_box[0, 0] = _bound(split, 0, query, slack)
     top = 1
     while top > 0:
         top -= 1
@@ -450,8 +497,8 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
         while nodes[node, LEFT] != -1:
             left = nodes[node, LEFT]
             right = nodes[node, RIGHT]
-            d_left = _bound(split, left, query)
-            d_right = _bound(split, right, query)
+            d_left = _bound(split, left, query, slack)
+            d_right = _bound(split, right, query, slack)
             if d_left <= d_right:
                 near, far, d_near, d_far = left, right, d_left, d_right
             else:
@@ -466,32 +513,26 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
             node = near
         if node == -1:
             continue
-        # In a leaf of identical points listed in index order, only the first k active can win.
-        budget = k if nodes[node, FLAGS] == SAME else -1
         block = nodes[node, HEAD]
         left_in_leaf = nodes[node, COUNT]
+        # In a leaf of identical points listed in index order, only the first k active can win.
+        budget = k if nodes[node, FLAGS] == SAME else -1
         while block != -1 and budget != 0:
             slots = min(left_in_leaf, LEAF_SIZE)
             for j in range(slots):
-                p = bid[block, j]
-                if not active[p]:
-                    continue
                 d2 = 0.0
                 for c in range(dim):
                     delta = bxy[block, j, c] - query[c]
                     d2 += delta * delta
-                if found < k or d2 < best_d2[k - 1] or (d2 == best_d2[k - 1] and p < best_i[k - 1]):
-                    i = found if found < k else k - 1
-                    while i > 0 and (best_d2[i - 1] > d2 or (best_d2[i - 1] == d2 and best_i[i - 1] > p)):
-                        best_d2[i] = best_d2[i - 1]
-                        best_i[i] = best_i[i - 1]
-                        i -= 1
-                    best_d2[i] = d2
-                    best_i[i] = p
-                    if found < k:
-                        found += 1
-                budget -= 1
-                if budget == 0:
+                # The distance first: most points lose on it, and then their flags go unread.
+                if found < k or d2 <= best_d2[k - 1]:
+                    if active[bid[block, j]]:
+                        found = _offer(best_d2, best_i, found, k, d2, bid[block, j])
+                        budget -= 1
+                        if budget == 0:
+                            break
+                elif budget > 0:  # identical points: the rest are just as far
+                    budget = 0
                     break
             left_in_leaf -= slots
             block = bid[block, NEXT]
@@ -507,13 +548,14 @@ def within(tree, active, query, radius, stack_node, out):
     coords, bxy, bid, nodes, split, state = tree
     dim = coords.shape[1]
     r2 = radius * radius
+    slack = _slack(split, query)
     count = 0
     stack_node[0] = 0
     top = 1
     while top > 0:
         top -= 1
         node = stack_node[top]
-        if _bound(split, node, query) > r2:
+        if _bound(split, node, query, slack) > r2:
             continue
         if nodes[node, LEFT] != -1:
             stack_node[top] = nodes[node, RIGHT]
