@@ -57,11 +57,27 @@ def reaching_rate(errors: np.ndarray, tolerance: float = 0.01) -> float:
 
 
 @njit(cache=True)
-def _merge_new(coords, active, start, end, points, best_d2, best_i, found):
-    """Fold samples ``start..end-1`` into every test point's cached k nearest (same tie rule)."""
+def _candidates(coords, active, start, end, points_x, points_y, kth, out):
+    """``out[r] = 1`` for the test points some sample of ``start..end-1`` is at least as near to
+    as their k-th neighbour (``kth``, squared; inf while fewer than k): a superset of the points
+    ``_merge_new`` changes. One pass per sample over contiguous arrays, which compiles to SIMD."""
+    for p in range(start, end):
+        if not active[p]:
+            continue
+        x, y = coords[p, 0], coords[p, 1]
+        for r in range(points_x.shape[0]):
+            dx = x - points_x[r]
+            dy = y - points_y[r]
+            out[r] |= dx * dx + dy * dy <= kth[r]
+
+
+@njit(cache=True)
+def _merge_new(coords, active, start, end, points, best_d2, best_i, found, rows, changed):
+    """Fold samples ``start..end-1`` into the cached k nearest of the test points ``rows`` (same
+    tie rule); ``changed[r]`` is set for every test point whose neighbours changed."""
     k = best_d2.shape[1]
     dim = coords.shape[1]
-    for r in range(points.shape[0]):
+    for r in rows:
         for p in range(start, end):
             if not active[p]:
                 continue
@@ -78,6 +94,7 @@ def _merge_new(coords, active, start, end, points, best_d2, best_i, found):
                     j -= 1
                 best_d2[r, j] = d2
                 best_i[r, j] = p
+                changed[r] = True
                 if n < k:
                     found[r] = n + 1
 
@@ -93,11 +110,12 @@ def _query_all(tree, active, points, best_d2, best_i, found):
 
 @njit(cache=True)
 def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, points,
-            lower, upper, lengths, out):
-    """Weighted mean command of each cached neighbourhood, executed: distance to the test point."""
+            lower, upper, lengths, rows, out):
+    """For the test points ``rows``: the weighted mean command of the cached neighbourhood,
+    executed; its distance to the test point into ``out``."""
     q = np.empty(q_store.shape[1])
     x = np.empty(2)
-    for r in range(points.shape[0]):
+    for r in rows:
         weighted_command(q_store, group, group_weights, best_d2[r], best_i[r], found[r],
                          distance_weighted, q)
         for c in range(q.shape[0]):
@@ -111,18 +129,24 @@ class Evaluator:
 
     Between two evaluations a run adds a few samples; each test point's k nearest neighbours are
     kept and only the new samples are folded in (a fresh search when many arrived or a sample was
-    retired). The answer is exactly that of ``reaching_errors``: same neighbours, same tie rule.
+    retired), and only the test points whose neighbours changed are executed again (all of them
+    when the group weights changed). The answer is exactly that of ``reaching_errors``: same
+    neighbours, same tie rule, the same arithmetic per test point.
     """
 
     FRESH_SEARCH = 256  # new samples beyond which a tree search per test point is cheaper
 
     def __init__(self, arm: PlanarArm, model: NearestNeighbourInverse, points: np.ndarray):
         self.arm, self.model, self.points = arm, model, np.ascontiguousarray(points)
+        self.points_x = np.ascontiguousarray(self.points[:, 0])
+        self.points_y = np.ascontiguousarray(self.points[:, 1])
         n = points.shape[0]
         self.best_d2 = np.empty((n, model.k))
         self.best_i = np.full((n, model.k), -1, dtype=np.int64)
         self.found = np.zeros(n, dtype=np.int64)
         self.seen = 0
+        self.out = np.empty(n)  # the last errors, valid for the neighbours and weights cached
+        self.weights_seen = None
         self.parametric = None  # set when a parametric model takes over prediction
         limits = arm.limits_array
         self.lower, self.upper = limits[:, 0].copy(), limits[:, 1].copy()
@@ -138,15 +162,26 @@ class Evaluator:
         n = model.n_stored
         cached = self.best_i[self.found > 0]
         retired = cached.size and not np.all(model.active_[cached[cached >= 0]])
-        if retired or n - self.seen > self.FRESH_SEARCH or self.seen == 0:
+        fresh = retired or n - self.seen > self.FRESH_SEARCH or self.seen == 0
+        changed = np.zeros(self.points.shape[0], dtype=np.bool_)
+        if fresh:
             _query_all(model.tree_, model.active_, self.points, self.best_d2, self.best_i,
                        self.found)
         else:
+            kth = np.where(self.found < model.k, np.inf, self.best_d2[:, -1])
+            near = np.zeros(self.points.shape[0], dtype=np.uint8)
+            _candidates(model.coords_, model.active_, self.seen, n, self.points_x, self.points_y,
+                        kth, near)
             _merge_new(model.coords_, model.active_, self.seen, n, self.points, self.best_d2,
-                       self.best_i, self.found)
+                       self.best_i, self.found, np.flatnonzero(near), changed)
         self.seen = n
-        out = np.empty(self.points.shape[0])
-        _errors(model.q_, model.group_, model.group_weights_, self.best_d2, self.best_i,
-                self.found, model.weights == "distance", self.points, self.lower, self.upper,
-                self.arm.lengths_array, out)
-        return out
+        weights = model.group_weights_
+        if fresh or self.weights_seen is None or not np.array_equal(weights, self.weights_seen):
+            rows = np.arange(self.points.shape[0])
+        else:
+            rows = np.flatnonzero(changed)
+        self.weights_seen = weights.copy()
+        _errors(model.q_, model.group_, weights, self.best_d2, self.best_i, self.found,
+                model.weights == "distance", self.points, self.lower, self.upper,
+                self.arm.lengths_array, rows, self.out)
+        return self.out.copy()

@@ -31,7 +31,11 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    at 180 s, 1000 s), a three-link LPA run (5000 s) and a long three-link run
    (``schedule.duration=200000 transfer=none``, with ``schedule.eval_every=20000`` and with the
    default 60 s, i.e. 3334 evaluations).
-6. With ``--reproduce``: the wall time of ``make reproduce OUT=<tmpdir>`` (start-up included; run
+6. Memory latency: nanoseconds per dependent load (a pointer chase) in working sets of 256 KB,
+   4 MB and 64 MB. A query walks ~20 tree levels whose rows depend on each other; at 10^3 samples
+   they sit in the first-level cache, at 10^6 most of the lower levels come from memory, so this
+   row is the context of the flatness row.
+7. With ``--reproduce``: the wall time of ``make reproduce OUT=<tmpdir>`` (start-up included; run
    as ``make -o .venv/.installed reproduce`` so that a stamp older than pyproject.toml does not
    reinstall the environment during the measurement).
 
@@ -318,6 +322,30 @@ def eval_measure(arm, model, n_points, repeats, rng, brute_points=500):
             "n_points": n_points, "spacing": spacing}
 
 
+def memory_latency(sizes_mb=(0.25, 4.0, 64.0), loads=2_000_000, repeats=3) -> dict:
+    """Nanoseconds per dependent load (a pointer chase through a random cycle) in working sets of
+    ``sizes_mb``: what a tree level costs when its row is not in cache."""
+    from numba import njit
+
+    @njit(cache=False)
+    def chase(following, steps):
+        p = 0
+        for _ in range(steps):
+            p = following[p]
+        return p
+
+    out = {}
+    rng = np.random.default_rng(0)
+    for mb in sizes_mb:
+        n = int(mb * 2**20 / 8)
+        order = rng.permutation(n)
+        following = np.empty(n, dtype=np.int64)
+        following[order] = np.roll(order, 1)
+        chase(following, 1000)
+        out[mb] = [timed(chase, following, loads) / loads * 1e9 for _ in range(repeats)]
+    return out
+
+
 def memory_worker(n: int, budget: float) -> dict:
     """(In a fresh process) explore a three-link model to n samples; resident memory in MB."""
     from kt.models import OWN
@@ -502,6 +530,11 @@ def build_table(results, args) -> list[str]:
             verdict_text=verdict(s["median"], GOALS["eval_ms"]))
         add(f"eval {arm}: {ev['n_points']:,} random reachable points, random order (no locality)",
             summary(ev["scattered_ms"]), unit="ms", goal_text="(stress case)")
+    latency = results.get("latency")
+    if latency:
+        parts = [f"{fmt(np.median(v), 'ns')} at {mb:g} MB" for mb, v in latency.items()]
+        add("memory latency: one dependent load (pointer chase) in a working set of", median=None,
+            spread_text=", ".join(parts), goal_text="(context for flatness)")
     mem = results.get("memory")
     if mem:
         # The build's own peak: ru_maxrss if it rose during the build, else the RSS after it.
@@ -583,6 +616,8 @@ def main(argv=None) -> int:
     for arm_name in ARMS:
         results["steps"][arm_name] = step_sweep(arm_name, args.sizes, repeats, block, brute, budget,
                                                 EVAL_POINTS, 100 if args.quick else 500, log=log)
+    log("memory latency (pointer chase)")
+    results["latency"] = memory_latency()
     log("memory (fresh subprocess)")
     results["memory"] = memory_measure(100_000 if args.quick else 1_000_000, memory_budget, log=log)
     if not args.no_runs:

@@ -159,3 +159,31 @@ def test_evaluation_points_cannot_be_changed_by_a_caller(settings_for):
     with pytest.raises(ValueError):
         points[0, 0] = 99.0
     assert np.all(np.isfinite(points))
+
+
+def test_incremental_evaluation_equals_a_fresh_one_through_growth_retirement_and_reweighting():
+    """The Evaluator folds new samples into cached neighbourhoods and re-executes only the test
+    points whose neighbours changed; every answer must equal ``reaching_errors`` bit for bit."""
+    from kt.evaluate import Evaluator, evaluation_points, reaching_errors
+    from kt.explore import GoalBabbling
+    from kt.models import TRANSFERRED, NearestNeighbourInverse
+    from kt.robots import load_pair
+
+    arm = load_pair("three_link").target
+    model = NearestNeighbourInverse(k=3)
+    explorer = GoalBabbling.create(arm, model, np.random.default_rng(3))
+    points = evaluation_points(arm, 0.05)
+    evaluator = Evaluator(arm, model, points)
+    rng = np.random.default_rng(4)
+    steps = [1, 10, 60, 60, 300, 5, 60, 1000, 60]  # small merges and fresh searches (> 256)
+    for i, chunk in enumerate(steps):
+        explorer.explore(chunk)
+        if i == 3:  # transferred samples with their own weight, then a new weight
+            q = arm.sample_joints(50, rng)
+            model.partial_fit(q, arm.forward(q), group=TRANSFERRED)
+        if i == 5:  # between two small merges: only the weights say every point changed
+            model.set_transfer_weight(0.25)
+        if i == 6:  # retire some samples, neighbours of test points among them
+            model.retire(rng.choice(model.n_stored, size=model.n_stored // 3, replace=False))
+        np.testing.assert_array_equal(evaluator.errors(), reaching_errors(arm, model, points),
+                                      err_msg=f"after step {i}")
