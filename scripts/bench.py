@@ -279,12 +279,46 @@ def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points
         log(f"  {arm_name} n={n:>9,}: kt {np.median(entry['kt_us']):8.2f} us/step"
             + (f", brute {np.median(entry['brute_us']):8.1f} us/step" if "brute_us" in entry else "")
             + f" (filled in {build_s:.1f} s)")
+        if n == EVAL_SIZE and eval_points:
+            out["incremental"] = incremental_eval(arm, model, explorer, repeats)
+    if model.n_stored >= min(sizes):
+        out["goals"] = query_by_goal_kind(explorer, model, repeats)
     # The fixed cost of one explore() call (kt-run calls it once per evaluation interval).
     gc.collect()
     calls = [timed(explorer.explore, 1) * 1e6 for _ in range(max(100, 20 * repeats))]
     out["call_overhead_us"] = calls
     out["call_overhead_n"] = model.n_stored
     return out
+
+
+def query_by_goal_kind(explorer, model, repeats, n_goals=20_000, seed=5):
+    """us per prediction for box goals within 1 cm of a stored sample and for farther ones."""
+    from scipy.spatial import cKDTree
+
+    goals = explorer.region.goals(np.random.default_rng(seed).random((n_goals, 3)))
+    nearest, _ = cKDTree(model.coords_[:model.n_stored]).query(goals, k=1)
+    out = {"n": model.n_stored}
+    for kind, pick in (("near", nearest < 0.01), ("far", nearest >= 0.01)):
+        chosen = np.ascontiguousarray(goals[pick])
+        model.predict(chosen[:10])
+        out[kind] = [timed(model.predict, chosen) / max(len(chosen), 1) * 1e6 for _ in range(repeats)]
+        out[kind + "_share"] = float(pick.mean())
+    return out
+
+
+def incremental_eval(arm, model, explorer, repeats, new=60, spacing=0.02):
+    """ms per evaluation of a run's test points (the default 2 cm grid) after ``new`` samples, the
+    way kt-run evaluates every 60 s; the exploration in between is not timed."""
+    from kt.evaluate import Evaluator, evaluation_points
+
+    points = evaluation_points(arm, spacing)
+    evaluator = Evaluator(arm, model, points)
+    evaluator.errors()
+    times = []
+    for _ in range(10 * repeats):
+        explorer.explore(new)
+        times.append(timed(evaluator.errors) * 1e3)
+    return {"ms": times, "points": len(points), "new": new, "n": model.n_stored}
 
 
 def test_points(arm, n_points):
@@ -530,6 +564,20 @@ def build_table(results, args) -> list[str]:
             verdict_text=verdict(s["median"], GOALS["eval_ms"]))
         add(f"eval {arm}: {ev['n_points']:,} random reachable points, random order (no locality)",
             summary(ev["scattered_ms"]), unit="ms", goal_text="(stress case)")
+        inc = sweep.get("incremental")
+        if inc:
+            add(f"eval {arm} incremental, as in a run: {inc['points']:,} test points (2 cm grid) after "
+                f"{inc['new']} new samples, model ~{inc['n']:,}", summary(inc["ms"]), unit="ms")
+    for arm in ARMS:
+        sweep = results["steps"].get(arm)
+        kinds = sweep and sweep.get("goals")
+        if not kinds:
+            continue
+        near, far = summary(kinds["near"]), summary(kinds["far"])
+        add(f"query {arm}, n={kinds['n']:,}: box goals within 1 cm of a sample "
+            f"({kinds['near_share']:.0%} of goals)", near, unit="us")
+        add(f"query {arm}, n={kinds['n']:,}: box goals farther than 1 cm ({kinds['far_share']:.0%})",
+            far, unit="us", ratio=f"{far['median'] / near['median']:.1f}x near")
     latency = results.get("latency")
     if latency:
         parts = [f"{fmt(np.median(v), 'ns')} at {mb:g} MB" for mb, v in latency.items()]
