@@ -15,7 +15,7 @@ A tree is a tuple of plain arrays, so the exploration loop can be one compiled f
   the leaves' points, copied into fixed blocks of ``LEAF_SIZE`` slots (``bxy`` the coordinates,
   ``bid`` the point indices; column ``LEAF_SIZE`` of ``bid`` links the next block of the same
   leaf, or the next free block). A query reads a leaf as a few contiguous cache lines instead of
-  chasing points scattered over the whole ``coords`` array: at 10^6 points that is the difference.
+  chasing points scattered over the whole ``coords`` array (a cache miss per point at 10^6).
 - ``nodes`` (node_capacity, 7) int32: ``[dim, left, right, head, count, tail, flags]``;
   ``left == -1`` is a leaf holding ``count`` points in the blocks from ``head`` to ``tail``;
   otherwise points with ``coord[dim] < split`` live under ``left``. A leaf's points are in
@@ -49,14 +49,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-LEAF_SIZE = 32  # points a leaf holds before it splits; slots per block (make bench: 12 to 48)
+# Points a leaf holds before it splits, and slots per block. Larger leaves mean fewer levels to
+# walk; on the bench's step sweep 24 to 48 time alike at 10^6 samples and 12 is slower.
+LEAF_SIZE = 32
 STACK_SIZE = 256
 N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH, N_BLOCKS, FREE = 0, 1, 2, 3, 4, 5
 DIM, LEFT, RIGHT, HEAD, COUNT, TAIL, FLAGS = 0, 1, 2, 3, 4, 5, 6
 SAME, UNSORTED = 1, 2
 NEXT = LEAF_SIZE  # column of ``bid`` that links blocks
 _SCRAMBLE = 2654435761  # a prime: i -> i * p mod n is a permutation for every n < p
-_ROUNDING = 1e-12  # oriented-box gaps shrink by this much per unit of coordinate (see _bound)
+_ROUNDING = 1e-12  # oriented-box gaps shrink by this much per unit of coordinate (see _slack)
 
 
 def split_width(dim: int) -> int:
@@ -240,9 +242,10 @@ def _offer(best_d2, best_i, found, k, d2, p):
 
 @njit(cache=True)
 def _orient(split, node, points, dim_split, value, side):
-    """Align a node's oriented box with the principal axes of its points and fit it to them.
+    """Align a new leaf's oriented box with the principal axes of its points and empty it (the
+    appends that follow widen it to them).
 
-    The node's points are the rows of ``points`` on ``side`` of the split (``side`` is whether
+    The leaf's points are the rows of ``points`` on ``side`` of the split (``side`` is whether
     ``points[j, dim_split] < value``). The axes come from the 2 x 2 covariance in closed form.
     """
     r = 1 + 2 * points.shape[1]
