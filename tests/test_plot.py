@@ -291,3 +291,29 @@ def test_report_without_any_known_experiment(tmp_path):
 
 def test_every_column_is_written():
     assert set(rows_for("custom", "scratch", 0, scratch_rate)[0]) == set(COLUMNS)
+
+
+def test_same_science_script_tells_identical_from_changed_and_missing_results(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "same_science.py"
+    for name in ("old", "new"):
+        for job in ("a", "b"):
+            path = tmp_path / name / "runs" / "fig3b" / job / "results.csv"
+            path.parent.mkdir(parents=True)
+            path.write_text(f"time,reaching_rate\n0,0.{job == 'a' and 1 or 2}\n")
+
+    def run():
+        done = subprocess.run([sys.executable, str(script), str(tmp_path / "old"), str(tmp_path / "new")],
+                              capture_output=True, text=True)
+        return done.returncode, done.stdout
+
+    assert run() == (0, "same_science: 2 of 2 results.csv byte-identical\n")
+    (tmp_path / "new" / "runs" / "fig3b" / "b" / "results.csv").write_text("time,reaching_rate\n0,0.3\n")
+    code, out = run()
+    assert code == 1 and "differs: runs/fig3b/b/results.csv" in out
+    (tmp_path / "new" / "runs" / "fig3b" / "a" / "results.csv").unlink()
+    code, out = run()
+    assert code == 1 and "missing:" in out and "0 of 2" in out
