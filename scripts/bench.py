@@ -13,6 +13,9 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    composed default explorer settings, once the model holds 10^3, 10^4, 10^5, 10^6 samples
    (filling it is not timed). Each repeat continues the same explorer, so the model grows by one
    block per repeat; the table says by how much. The flatness row is cost(10^6) / cost(10^3).
+   The same at 10^3 and 10^6 with ``explorer.goal_region=workspace`` (goals inside the reachable
+   set, none of them far from every sample), and, at 10^6, the query cost for box goals within
+   1 cm of a sample and for farther ones.
 2. A plain numpy brute-force step (argpartition over every stored position, inverse-distance
    weights, noise, clip, forward kinematics, append into a preallocated array), on a copy of the
    same stored samples, at 10^3, 10^4 and 10^5: the ratio column is brute / kt.
@@ -142,13 +145,13 @@ def robot_overrides(arm: str) -> list[str]:
     return [f"robot={arm}", f"schedule={arm}"]
 
 
-def make_explorer(arm_name: str, seed: int):
+def make_explorer(arm_name: str, seed: int, *overrides):
     """The explorer ``kt.experiment.run`` builds, with the composed explorer settings."""
     from kt.explore import GoalBabbling
     from kt.models import NearestNeighbourInverse
     from kt.robots import load_pair
 
-    cfg = settings_for(*robot_overrides(arm_name)).explorer
+    cfg = settings_for(*robot_overrides(arm_name), *overrides).explorer
     arm = load_pair(arm_name).target
     model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights)
     explorer = GoalBabbling.create(arm, model, np.random.default_rng(seed), noise=cfg.noise,
@@ -239,9 +242,9 @@ def ckdtree_eval(arm, q_stored, x_stored, points, k=3):
 
 # ----------------------------------------------------------------------------- measurements
 def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points, brute_points,
-               seed=0, log=print):
+               seed=0, log=print, overrides=()):
     """Per-step cost of kt and of the brute-force loop at each stored size; evaluation at 10^5."""
-    arm, model, explorer, cfg = make_explorer(arm_name, seed)
+    arm, model, explorer, cfg = make_explorer(arm_name, seed, *overrides)
     limits = arm.limits_array
     lower, upper = limits[:, 0].copy(), limits[:, 1].copy()
     sigma = cfg.noise * (upper - lower)
@@ -546,6 +549,16 @@ def build_table(results, args) -> list[str]:
         overhead = summary(sweep["call_overhead_us"])
         add(f"explore(1) call, {arm}, n≈{sweep['call_overhead_n']:,} (fixed cost per call)", overhead,
             unit="us")
+    for arm, sweep in results.get("workspace", {}).items():
+        sizes = {e["n"]: summary(e["kt_us"]) for e in sweep["sizes"] if e["reached"]}
+        small, large = min(SIZES), max(sizes) if sizes else None
+        for n in sorted(sizes):
+            add(f"step {arm}, n=10^{int(round(np.log10(n)))}, goal_region=workspace", sizes[n], unit="us")
+        if small in sizes and large != small:
+            judged = large == max(SIZES)
+            add(f"flatness {arm}, goal_region=workspace: cost(10^{int(np.log10(large))}) / cost(10^3)",
+                median=sizes[large]["median"] / sizes[small]["median"], unit="x",
+                goal_text="(box goals are the default)" if judged else "— (quick)")
     for arm in ARMS:
         sweep = results["steps"].get(arm)
         ev = sweep and sweep.get("eval")
@@ -664,6 +677,12 @@ def main(argv=None) -> int:
     for arm_name in ARMS:
         results["steps"][arm_name] = step_sweep(arm_name, args.sizes, repeats, block, brute, budget,
                                                 EVAL_POINTS, 100 if args.quick else 500, log=log)
+    log("per-step cost with goals inside the reachable workspace (explorer.goal_region=workspace)")
+    results["workspace"] = {}
+    for arm_name in ARMS:
+        sweep = step_sweep(arm_name, (min(args.sizes), max(args.sizes)), repeats, block, {}, budget,
+                           0, 0, log=log, overrides=("explorer.goal_region=workspace",))
+        results["workspace"][arm_name] = sweep
     log("memory latency (pointer chase)")
     results["latency"] = memory_latency()
     log("memory (fresh subprocess)")
