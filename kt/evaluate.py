@@ -57,6 +57,24 @@ def reaching_rate(errors: np.ndarray, tolerance: float = 0.01) -> float:
 
 
 @njit(cache=True)
+def _retired_neighbour(best_i, found, active):
+    """Whether any cached neighbour has been retired since it was found."""
+    for r in range(found.shape[0]):
+        for j in range(found[r]):
+            if not active[best_i[r, j]]:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _kth(best_d2, found, out):
+    """Each test point's squared k-th neighbour distance (inf while it has fewer than k)."""
+    k = best_d2.shape[1]
+    for r in range(found.shape[0]):
+        out[r] = np.inf if found[r] < k else best_d2[r, k - 1]
+
+
+@njit(cache=True)
 def _candidates(coords, active, start, end, points_x, points_y, kth, out):
     """``out[r] = 1`` for the test points some sample of ``start..end-1`` is at least as near to
     as their k-th neighbour (``kth``, squared; inf while fewer than k): a superset of the points
@@ -160,15 +178,15 @@ class Evaluator:
             home = self.arm.limits_array.mean(axis=1, keepdims=True).T
             return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)
         n = model.n_stored
-        cached = self.best_i[self.found > 0]
-        retired = cached.size and not np.all(model.active_[cached[cached >= 0]])
-        fresh = retired or n - self.seen > self.FRESH_SEARCH or self.seen == 0
+        fresh = (self.seen == 0 or n - self.seen > self.FRESH_SEARCH
+                 or _retired_neighbour(self.best_i, self.found, model.active_))
         changed = np.zeros(self.points.shape[0], dtype=np.bool_)
         if fresh:
             _query_all(model.tree_, model.active_, self.points, self.best_d2, self.best_i,
                        self.found)
         else:
-            kth = np.where(self.found < model.k, np.inf, self.best_d2[:, -1])
+            kth = np.empty(self.points.shape[0])
+            _kth(self.best_d2, self.found, kth)
             near = np.zeros(self.points.shape[0], dtype=np.uint8)
             _candidates(model.coords_, model.active_, self.seen, n, self.points_x, self.points_y,
                         kth, near)
