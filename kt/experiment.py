@@ -69,9 +69,22 @@ def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarr
     return source.clip(correspondences_q[picks] + rng.standard_normal((n, source.n_joints)) * sigma)
 
 
-def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
-             rng: np.random.Generator, explorer: GoalBabbling | None = None) -> TransferOutcome:
-    """Algorithm 1 and Section IV-B: learn f from correspondences, insert mapped source data."""
+@dataclass
+class MappedSource:
+    """Algorithm 1's mapping step: the learned map f, the correspondences it was fitted on (the
+    source's replays of the target's commands), and the source data mapped into the target."""
+
+    domain_map: object
+    z_source: np.ndarray  # (n, d + 2): the target's commands and the source's positions for them
+    q_s: np.ndarray  # the source data's commands
+    q_hat: np.ndarray  # mapped commands, clipped to the target's joint limits
+    x_hat: np.ndarray  # mapped positions
+    errors: np.ndarray  # |FK_target(q_hat) - x_hat|, metres (ground truth, for evaluation)
+
+
+def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
+                    rng: np.random.Generator) -> MappedSource:
+    """Fit f on the target's samples and their source replays, then map the source data."""
     target, source = pair.target, pair.source
     d = target.n_joints
     q_t, x_t, _ = model.samples()  # the target's own guided exploration so far
@@ -93,6 +106,17 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
     q_hat = target.clip(z_hat[:, :d])
     x_hat = z_hat[:, d:]
     errors = np.linalg.norm(target.forward(q_hat) - x_hat, axis=1)
+    return MappedSource(domain_map, z_source, q_s, q_hat, x_hat, errors)
+
+
+def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
+             rng: np.random.Generator, explorer: GoalBabbling | None = None) -> TransferOutcome:
+    """Algorithm 1 and Section IV-B: learn f from correspondences, insert mapped source data."""
+    target, source = pair.target, pair.source
+    cfg = settings.transfer
+    mapped = map_source_data(pair, model, settings, rng)
+    domain_map, z_source, q_s = mapped.domain_map, mapped.z_source, mapped.q_s
+    q_hat, x_hat, errors = mapped.q_hat, mapped.x_hat, mapped.errors
     keep = np.isfinite(errors)
     if cfg.threshold is not None:
         keep &= errors < cfg.threshold  # the paper's ground-truth filter (Fig. 5)

@@ -21,10 +21,9 @@ from hydra import compose, initialize_config_module
 from scipy.spatial import cKDTree
 
 from kt.config import register_schemas, settings_from_config
-from kt.experiment import source_data
+from kt.experiment import map_source_data
 from kt.explore import GoalBabbling
 from kt.models import NearestNeighbourInverse
-from kt.transfer import make_map
 
 TOLERANCES = (0.001, 0.005, 0.01, 0.02, 0.05)
 BINS = (0.0, 0.02, 0.05, 0.1, 0.2, 1.0)
@@ -45,20 +44,11 @@ def _one(job):
     GoalBabbling.create(pair.target, model, explorer_rng, noise=settings.explorer.noise).explore(
         round(settings.schedule.transfer_at * settings.explorer.rate))
     q_t, x_t, _ = model.samples()
-    d = q_t.shape[1]
-    t = settings.transfer
-    lpa = make_map("lpa", c_min=t.c_min, n_min=t.n_min, max_components=t.max_components,
-                   n_restarts=t.n_restarts, reg_covar=t.reg_covar, motor_dims=d,
-                   random_state=int(transfer_rng.integers(2**31 - 1)))
-    lpa.fit(np.hstack([q_t, pair.source.forward(q_t)]), np.hstack([q_t, x_t]))
-    q_s = source_data(pair, settings, q_t, transfer_rng)
-    z_hat = lpa.transform(np.hstack([q_s, pair.source.forward(q_s)]))
-    q_hat = pair.target.clip(z_hat[:, :d])
-    errors = np.linalg.norm(pair.target.forward(q_hat) - z_hat[:, d:], axis=1)
+    mapped = map_source_data(pair, model, settings, transfer_rng)  # as kt-run's transfer does
     limits = pair.target.limits_array
     scale = limits[:, 1] - limits[:, 0]
-    distance = cKDTree(q_t / scale).query(q_s / scale)[0]
-    return errors, distance, z_hat[:, d:], x_t, lpa.n_components_
+    distance = cKDTree(q_t / scale).query(mapped.q_s / scale)[0]
+    return mapped.errors, distance, mapped.x_hat, x_t, mapped.domain_map.n_components_
 
 
 def main(argv=None) -> None:
