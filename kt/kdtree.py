@@ -242,8 +242,8 @@ def _offer(best_d2, best_i, found, k, d2, p):
 
 @njit(cache=True)
 def _orient(split, node, points, dim_split, value, side):
-    """Align a new leaf's oriented box with the principal axes of its points and empty it (the
-    appends that follow widen it to them).
+    """Align a new (empty) leaf's oriented box with the principal axes of its points; the appends
+    that follow widen the box to them.
 
     The leaf's points are the rows of ``points`` on ``side`` of the split (``side`` is whether
     ``points[j, dim_split] < value``). The axes come from the 2 x 2 covariance in closed form.
@@ -280,10 +280,6 @@ def _orient(split, node, points, dim_split, value, side):
             sin = -sin
     split[node, r] = cos
     split[node, r + 1] = sin
-    split[node, r + 2] = np.inf
-    split[node, r + 3] = np.inf
-    split[node, r + 4] = -np.inf
-    split[node, r + 5] = -np.inf
 
 
 # ----------------------------------------------------------------------------- blocks and leaves

@@ -242,8 +242,9 @@ def ckdtree_eval(arm, q_stored, x_stored, points, k=3):
 
 # ----------------------------------------------------------------------------- measurements
 def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points, brute_points,
-               seed=0, log=print, overrides=()):
-    """Per-step cost of kt and of the brute-force loop at each stored size; evaluation at 10^5."""
+               seed=0, log=print, overrides=(), by_goal_kind=True):
+    """Per-step cost of kt and of the brute-force loop at each stored size; evaluation at 10^5;
+    with ``by_goal_kind``, the query cost of near and far goals at the largest size."""
     arm, model, explorer, cfg = make_explorer(arm_name, seed, *overrides)
     limits = arm.limits_array
     lower, upper = limits[:, 0].copy(), limits[:, 1].copy()
@@ -284,7 +285,7 @@ def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points
             + f" (filled in {build_s:.1f} s)")
         if n == EVAL_SIZE and eval_points:
             out["incremental"] = incremental_eval(arm, model, explorer, repeats)
-    if model.n_stored >= min(sizes):
+    if by_goal_kind and model.n_stored >= min(sizes):
         out["goals"] = query_by_goal_kind(explorer, model, repeats)
     # The fixed cost of one explore() call (kt-run calls it once per evaluation interval).
     gc.collect()
@@ -681,7 +682,8 @@ def main(argv=None) -> int:
     results["workspace"] = {}
     for arm_name in ARMS:
         sweep = step_sweep(arm_name, (min(args.sizes), max(args.sizes)), repeats, block, {}, budget,
-                           0, 0, log=log, overrides=("explorer.goal_region=workspace",))
+                           0, 0, log=log, overrides=("explorer.goal_region=workspace",),
+                           by_goal_kind=False)
         results["workspace"][arm_name] = sweep
     log("memory latency (pointer chase)")
     results["latency"] = memory_latency()
