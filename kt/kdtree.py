@@ -6,8 +6,8 @@ walks one root-to-leaf path and a query visits a few leaves: a step's cost grows
 of the tree and with cache misses, not with the number of samples searched (``make bench``
 measures it at 10^3 to 10^6 samples).
 
-A tree is a tuple of plain arrays, so the exploration loop can be one compiled function:
-``tree = (coords, bxy, bid, nodes, split, state)``.
+A tree is a tuple of plain arrays and one tuple of ints, so the exploration loop can be one
+compiled function: ``tree = (coords, bxy, bid, nodes, split, state, axes)``.
 
 - ``coords`` (capacity, dim): the points, indexed by insertion order ``0..n-1`` (the caller
   fills row ``n`` before ``insert(tree, n)``).
@@ -28,6 +28,9 @@ A tree is a tuple of plain arrays, so the exploration loop can be one compiled f
   ``w = cos y - sin x``, its axes the principal axes of the node's first points (fixed when the
   node is made; later points only widen it).
 - ``state`` (6,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth, n_blocks, free_block]``.
+- ``axes``: the tuple ``(0, ..., dim - 1)``. Its length is part of the tree's type, so every
+  kernel compiles for its dimension: the loops over coordinates unroll (a query at 10^5 points
+  takes about 15 % less time than with the dimension read from an array's shape).
 
 Queries are exact. Equal distances are broken by the smaller index, so the answer does not depend
 on the shape of the tree (a brute-force search with the same rule gives the same neighbours).
@@ -73,7 +76,7 @@ def block_capacity(capacity: int, node_capacity: int) -> int:
 
 
 def new_tree(capacity: int, dim: int):
-    """Empty tree arrays ``(coords, bxy, bid, nodes, split, state)`` for ``capacity`` points."""
+    """An empty tree ``(coords, bxy, bid, nodes, split, state, axes)`` for ``capacity`` points."""
     capacity = max(int(capacity), 16)
     node_capacity = max(capacity // 2, 64)
     blocks = block_capacity(capacity, node_capacity)
@@ -83,7 +86,7 @@ def new_tree(capacity: int, dim: int):
     nodes, split = _node_rows(node_capacity, dim)
     state = np.array([0, 1, 0, 48, 0, -1], dtype=np.int64)
     _new_leaf(nodes, split, 0, dim)
-    return coords, bxy, bid, nodes, split, state
+    return coords, bxy, bid, nodes, split, state, tuple(range(dim))
 
 
 def grown(tree, capacity: int, node_capacity: int):
@@ -92,7 +95,7 @@ def grown(tree, capacity: int, node_capacity: int):
     New rows are zeros from ``np.zeros`` (pages the process touches only when it fills them), and
     only the rows in use are copied, so reserved room costs address space, not resident memory.
     """
-    coords, bxy, bid, nodes, split, state = tree
+    coords, bxy, bid, nodes, split, state, axes = tree
     n, n_nodes, n_blocks = int(state[N_POINTS]), int(state[N_NODES]), int(state[N_BLOCKS])
     capacity = max(capacity, coords.shape[0])
     node_capacity = max(node_capacity, nodes.shape[0])
@@ -103,7 +106,7 @@ def grown(tree, capacity: int, node_capacity: int):
         new_split[:n_nodes] = split[:n_nodes]
         nodes, split = new_nodes, new_split
     return (_copy_rows(coords, capacity, n), _copy_rows(bxy, blocks, n_blocks),
-            _copy_rows(bid, blocks, n_blocks), nodes, split, state)
+            _copy_rows(bid, blocks, n_blocks), nodes, split, state, axes)
 
 
 def _node_rows(node_capacity: int, dim: int):
@@ -133,15 +136,14 @@ def _copy_rows(array, rows, used):
 
 # ----------------------------------------------------------------------------- boxes
 @njit(cache=True, inline="always")
-def _plane(point):
+def _plane(point, dim):
     """A point's coordinates in its first plane: ``(p0, p1)``, or ``(p0, 0)`` in one dimension."""
-    return point[0], point[min(1, point.shape[0] - 1)] * (point.shape[0] > 1)
+    return point[0], point[min(1, dim - 1)] * (dim > 1)
 
 
 @njit(cache=True, inline="always")
-def _widen(split, node, point_coords):
-    """Grow a node's boxes to hold one point."""
-    dim = point_coords.shape[0]
+def _widen(split, node, point_coords, dim):
+    """Grow a node's boxes to hold one point (of ``dim`` coordinates)."""
     for c in range(dim):
         v = point_coords[c]
         if v < split[node, 1 + c]:
@@ -149,7 +151,7 @@ def _widen(split, node, point_coords):
         if v > split[node, 1 + dim + c]:
             split[node, 1 + dim + c] = v
     r = 1 + 2 * dim
-    x, y = _plane(point_coords)
+    x, y = _plane(point_coords, dim)
     cos, sin = split[node, r], split[node, r + 1]
     u = cos * x + sin * y
     w = cos * y - sin * x
@@ -164,33 +166,28 @@ def _widen(split, node, point_coords):
 
 
 @njit(cache=True, inline="always")
-def _box_bound(split, node, query):
+def _box_bound(split, node, query, dim):
     """The squared distance from ``query`` to the axis-aligned box of the points below ``node``.
 
     Exact in floating point: a rounded difference to the box cannot exceed the rounded difference
     to a point inside it, so the bound never exceeds a point's computed squared distance.
     """
-    dim = query.shape[0]
     d2 = 0.0
     for c in range(dim):
-        lo = split[node, 1 + c] - query[c]
-        hi = query[c] - split[node, 1 + dim + c]
-        if lo > 0.0:
-            d2 += lo * lo
-        elif hi > 0.0:
-            d2 += hi * hi
+        # At most one of the two is positive (an empty box, +-inf, gives inf either way).
+        gap = max(split[node, 1 + c] - query[c], query[c] - split[node, 1 + dim + c], 0.0)
+        d2 += gap * gap
     return d2
 
 
 @njit(cache=True, inline="always")
-def _slack(split, query):
+def _slack(split, query, dim):
     """How much the oriented gaps of every node shrink for ``query``: ``_ROUNDING`` times the
     magnitudes involved (the query's, and at most four times the largest point's, which the
     root's box bounds). Rotating rounds by a few units in the last place of these magnitudes,
     orders of magnitude less, so an oriented bound never exceeds a point's computed squared
     distance and the search stays exact."""
-    dim = query.shape[0]
-    x, y = _plane(query)
+    x, y = _plane(query, dim)
     extent = 0.0
     for c in range(min(dim, 2)):
         extent += max(abs(split[0, 1 + c]), abs(split[0, 1 + dim + c]))
@@ -198,30 +195,24 @@ def _slack(split, query):
 
 
 @njit(cache=True, inline="always")
-def _oriented_bound(split, node, query, slack):
-    """A lower bound on the squared distance from ``query`` to the oriented box of ``node``, its
-    gaps shrunk by ``slack`` (``_slack``)."""
-    r = 1 + 2 * query.shape[0]
+def _oriented_bound(split, node, x, y, slack, dim):
+    """A lower bound on the squared distance from the query, ``(x, y)`` in its first plane, to the
+    oriented box of ``node``, its gaps shrunk by ``slack`` (``_slack``)."""
+    r = 1 + 2 * dim
     cos, sin = split[node, r], split[node, r + 1]
     u_lo, w_lo, u_hi, w_hi = split[node, r + 2], split[node, r + 3], split[node, r + 4], split[node, r + 5]
-    x, y = _plane(query)
     u = cos * x + sin * y
     w = cos * y - sin * x
-    d2 = 0.0
-    gap = max(u_lo - u, u - u_hi) - slack
-    if gap > 0.0:
-        d2 += gap * gap
-    gap = max(w_lo - w, w - w_hi) - slack
-    if gap > 0.0:
-        d2 += gap * gap
-    return d2
+    gap_u = max(max(u_lo - u, u - u_hi) - slack, 0.0)
+    gap_w = max(max(w_lo - w, w - w_hi) - slack, 0.0)
+    return gap_u * gap_u + gap_w * gap_w
 
 
 @njit(cache=True, inline="always")
-def _bound(split, node, query, slack):
+def _bound(split, node, query, x, y, slack, dim):
     """A lower bound on the squared distance from ``query`` to any point below ``node``: the
     distance to its axis-aligned box or to its oriented box, whichever is larger."""
-    return max(_box_bound(split, node, query), _oriented_bound(split, node, query, slack))
+    return max(_box_bound(split, node, query, dim), _oriented_bound(split, node, x, y, slack, dim))
 
 
 @njit(cache=True, inline="always")
@@ -254,7 +245,7 @@ def _orient(split, node, points, dim_split, value, side):
     my = 0.0
     for j in range(points.shape[0]):
         if (points[j, dim_split] < value) == side:
-            x, y = _plane(points[j])
+            x, y = _plane(points[j], points.shape[1])
             mx += x
             my += y
             m += 1
@@ -265,7 +256,7 @@ def _orient(split, node, points, dim_split, value, side):
     sxy = 0.0
     for j in range(points.shape[0]):
         if (points[j, dim_split] < value) == side:
-            x, y = _plane(points[j])
+            x, y = _plane(points[j], points.shape[1])
             sxx += (x - mx) * (x - mx)
             syy += (y - my) * (y - my)
             sxy += (x - mx) * (y - my)
@@ -317,10 +308,10 @@ def _new_leaf(nodes, split, node, dim):
 
 
 @njit(cache=True, inline="always")
-def _append(bxy, bid, nodes, split, state, node, point, point_coords):
+def _append(bxy, bid, nodes, split, state, node, point, point_coords, dim):
     """Put point ``point`` (coordinates ``point_coords``) at the end of a leaf, keeping its flags
     and boxes true."""
-    _widen(split, node, point_coords)
+    _widen(split, node, point_coords, dim)
     count = nodes[node, COUNT]
     slot = count % LEAF_SIZE
     tail = nodes[node, TAIL]
@@ -329,7 +320,7 @@ def _append(bxy, bid, nodes, split, state, node, point, point_coords):
             nodes[node, FLAGS] |= UNSORTED
         if nodes[node, FLAGS] & SAME:
             head = nodes[node, HEAD]
-            for c in range(point_coords.shape[0]):
+            for c in range(dim):
                 if point_coords[c] != bxy[head, 0, c]:
                     nodes[node, FLAGS] &= ~SAME
                     break
@@ -342,7 +333,7 @@ def _append(bxy, bid, nodes, split, state, node, point, point_coords):
         bid[tail, NEXT] = block
         tail = block
         nodes[node, TAIL] = tail
-    for c in range(point_coords.shape[0]):
+    for c in range(dim):
         bxy[tail, slot, c] = point_coords[c]
     bid[tail, slot] = point
     nodes[node, COUNT] = count + 1
@@ -401,7 +392,7 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
     _orient(split, right, points, best_dim, value, False)
     for j in range(count):
         child = left if points[j, best_dim] < value else right
-        _append(bxy, bid, nodes, split, state, child, members[j], points[j])
+        _append(bxy, bid, nodes, split, state, child, members[j], points[j], dim)
     nodes[node, DIM] = best_dim
     nodes[node, LEFT] = left
     nodes[node, RIGHT] = right
@@ -413,18 +404,19 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
 
 
 @njit(cache=True)
-def _descend_and_add(coords, bxy, bid, nodes, split, state, point):
+def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes):
+    dim = len(axes)
     node = 0
     depth = 0
     while nodes[node, LEFT] != -1:
-        _widen(split, node, coords[point])
+        _widen(split, node, coords[point], dim)
         if coords[point, nodes[node, DIM]] < split[node, 0]:
             node = nodes[node, LEFT]
         else:
             node = nodes[node, RIGHT]
         depth += 1
     was_same = nodes[node, FLAGS] & SAME
-    _append(bxy, bid, nodes, split, state, node, point, coords[point])
+    _append(bxy, bid, nodes, split, state, node, point, coords[point], dim)
     count = nodes[node, COUNT]
     same = nodes[node, FLAGS] & SAME
     # Split a full leaf, unless its points are all identical; a leaf of duplicates splits as soon
@@ -440,7 +432,7 @@ def _descend_and_add(coords, bxy, bid, nodes, split, state, point):
 
 
 @njit(cache=True)
-def _rebuild(coords, bxy, bid, nodes, split, state):
+def _rebuild(coords, bxy, bid, nodes, split, state, axes):
     """Re-insert every point in a scrambled order; restores O(log n) depth after sorted input."""
     n = state[N_POINTS]
     _new_leaf(nodes, split, 0, coords.shape[1])
@@ -449,17 +441,17 @@ def _rebuild(coords, bxy, bid, nodes, split, state):
     state[N_BLOCKS] = 0
     state[FREE] = -1
     for j in range(n):
-        _descend_and_add(coords, bxy, bid, nodes, split, state, (j * _SCRAMBLE) % n)
+        _descend_and_add(coords, bxy, bid, nodes, split, state, (j * _SCRAMBLE) % n, axes)
 
 
 @njit(cache=True)
 def insert(tree, point):
     """Add point ``point`` (its row of ``coords`` must be filled, ``point == n``) to the tree."""
-    coords, bxy, bid, nodes, split, state = tree
-    _descend_and_add(coords, bxy, bid, nodes, split, state, point)
+    coords, bxy, bid, nodes, split, state, axes = tree
+    _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes)
     state[N_POINTS] = point + 1
     if state[MAX_DEPTH] > state[REBUILD_DEPTH]:
-        _rebuild(coords, bxy, bid, nodes, split, state)
+        _rebuild(coords, bxy, bid, nodes, split, state, axes)
         # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
         limit = max(48, 4 * int(np.log2(state[N_POINTS] + 1)) + 16, state[MAX_DEPTH] + 8)
         state[REBUILD_DEPTH] = min(limit, STACK_SIZE // 2 - 4)  # knn pushes two nodes a level
@@ -481,12 +473,13 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
     exceeds the k-th best distance. Boxes of points, not cells of space: a goal outside the
     workspace would otherwise reach every cell along the workspace's edge.
     """
-    coords, bxy, bid, nodes, split, state = tree
-    dim = coords.shape[1]
-    slack = _slack(split, query)
+    coords, bxy, bid, nodes, split, state, axes = tree
+    dim = len(axes)
+    slack = _slack(split, query, dim)
+    x, y = _plane(query, dim)
     found = 0
     stack_node[0] = 0
-    stack_box[0, 0] = _bound(split, 0, query, slack)
+    stack_box[0, 0] = _bound(split, 0, query, x, y, slack, dim)
     top = 1
     while top > 0:
         top -= 1
@@ -495,9 +488,9 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
             continue
         while nodes[node, LEFT] != -1:
             left = nodes[node, LEFT]
-            right = nodes[node, RIGHT]
-            d_left = _bound(split, left, query, slack)
-            d_right = _bound(split, right, query, slack)
+            right = left + 1  # children are made in pairs (_split_leaf)
+            d_left = _bound(split, left, query, x, y, slack, dim)
+            d_right = _bound(split, right, query, x, y, slack, dim)
             if d_left <= d_right:
                 near, far, d_near, d_far = left, right, d_left, d_right
             else:
@@ -544,17 +537,18 @@ def within(tree, active, query, radius, stack_node, out):
 
     Stops when ``out`` is full. Subtrees are skipped by their bound, as in ``knn``.
     """
-    coords, bxy, bid, nodes, split, state = tree
-    dim = coords.shape[1]
+    coords, bxy, bid, nodes, split, state, axes = tree
+    dim = len(axes)
     r2 = radius * radius
-    slack = _slack(split, query)
+    slack = _slack(split, query, dim)
+    x, y = _plane(query, dim)
     count = 0
     stack_node[0] = 0
     top = 1
     while top > 0:
         top -= 1
         node = stack_node[top]
-        if _bound(split, node, query, slack) > r2:
+        if _bound(split, node, query, x, y, slack, dim) > r2:
             continue
         if nodes[node, LEFT] != -1:
             stack_node[top] = nodes[node, RIGHT]

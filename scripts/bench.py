@@ -179,7 +179,7 @@ def model_nbytes(model) -> int:
     """Bytes of the arrays in use: the tree's rows up to its counts, and the per-sample arrays."""
     from kt import kdtree
 
-    coords, bxy, bid, nodes, split, state = model.tree_
+    coords, bxy, bid, nodes, split, state, _ = model.tree_
     n, n_nodes, n_blocks = (int(state[i]) for i in (kdtree.N_POINTS, kdtree.N_NODES, kdtree.N_BLOCKS))
     rows = [(coords, n), (bxy, n_blocks), (bid, n_blocks), (nodes, n_nodes), (split, n_nodes),
             (model.q_, n), (model.group_, n), (model.active_, n)]

@@ -153,7 +153,7 @@ def assert_tree_invariants(model):
     leaf's count matches its blocks; every block is in one leaf or on the free list; each node's
     axis-aligned box holds the points below it and its oriented box holds their projections.
     """
-    coords, bxy, bid, nodes, split, state = model.tree_
+    coords, bxy, bid, nodes, split, state, _ = model.tree_
     n, n_blocks = int(state[kdtree.N_POINTS]), int(state[kdtree.N_BLOCKS])
     dim = coords.shape[1]
     r = 1 + 2 * dim
