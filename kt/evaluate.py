@@ -74,19 +74,52 @@ def _kth(best_d2, found, out):
         out[r] = np.inf if found[r] < k else best_d2[r, k - 1]
 
 
+@njit(cache=True, inline="always")
+def _mark(x, y, sorted_x, sorted_y, sorted_kth, i, out):
+    dx = x - sorted_x[i]
+    dy = y - sorted_y[i]
+    out[i] |= dx * dx + dy * dy <= sorted_kth[i]
+
+
+@njit(cache=True, inline="always")
+def _mark_all(x, y, xs, ys, kth, out):
+    """``_mark`` over whole arrays: indices from ``range(len)`` let the loop compile to SIMD."""
+    for i in range(xs.shape[0]):
+        _mark(x, y, xs, ys, kth, i, out)
+
+
+@njit(cache=True, inline="always")
+def _bisect(sorted_values, value):
+    """The number of ``sorted_values`` below ``value``."""
+    lo, hi = 0, sorted_values.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if sorted_values[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @njit(cache=True)
-def _candidates(coords, active, start, end, points_x, points_y, kth, out):
-    """``out[r] = 1`` for the test points some sample of ``start..end-1`` is at least as near to
-    as their k-th neighbour (``kth``, squared; inf while fewer than k): a superset of the points
-    ``_merge_new`` changes. One pass per sample over contiguous arrays, which compiles to SIMD."""
+def _candidates(coords, active, start, end, sorted_x, sorted_y, sorted_kth, wide, reach, out):
+    """``out[i] = 1`` for the test points (in x order) some sample of ``start..end-1`` is at least
+    as near to as their k-th neighbour (``sorted_kth``, squared; inf while fewer than k): a
+    superset of the points ``_merge_new`` changes.
+
+    A test point whose k-th neighbour is within ``reach`` can only be that near to a sample whose
+    x is within ``reach`` of its own: per sample, those are one slice of the x-sorted points,
+    found by bisection. The others (``wide``, indices) are checked against every sample.
+    """
     for p in range(start, end):
         if not active[p]:
             continue
         x, y = coords[p, 0], coords[p, 1]
-        for r in range(points_x.shape[0]):
-            dx = x - points_x[r]
-            dy = y - points_y[r]
-            out[r] |= dx * dx + dy * dy <= kth[r]
+        for i in wide:
+            _mark(x, y, sorted_x, sorted_y, sorted_kth, i, out)
+        pad = 1.001 * reach + 1e-12 * abs(x)  # wider than reach by far more than any rounding
+        near = slice(_bisect(sorted_x, x - pad), _bisect(sorted_x, x + pad))
+        _mark_all(x, y, sorted_x[near], sorted_y[near], sorted_kth[near], out[near])
 
 
 @njit(cache=True)
@@ -156,9 +189,12 @@ class Evaluator:
 
     def __init__(self, arm: PlanarArm, model: NearestNeighbourInverse, points: np.ndarray):
         self.arm, self.model, self.points = arm, model, np.ascontiguousarray(points)
-        self.points_x = np.ascontiguousarray(self.points[:, 0])
-        self.points_y = np.ascontiguousarray(self.points[:, 1])
         n = points.shape[0]
+        # For _candidates: the test points in x order, and a reach of three typical spacings.
+        self.order = np.argsort(self.points[:, 0], kind="stable")
+        self.sorted_x = np.ascontiguousarray(self.points[self.order, 0])
+        self.sorted_y = np.ascontiguousarray(self.points[self.order, 1])
+        self.reach = 3.0 * float(np.ptp(self.points, axis=0).max()) / np.sqrt(n) if n else 0.0
         self.best_d2 = np.empty((n, model.k))
         self.best_i = np.full((n, model.k), -1, dtype=np.int64)
         self.found = np.zeros(n, dtype=np.int64)
@@ -187,11 +223,13 @@ class Evaluator:
         else:
             kth = np.empty(self.points.shape[0])
             _kth(self.best_d2, self.found, kth)
+            sorted_kth = kth[self.order]
+            wide = np.flatnonzero(sorted_kth > self.reach * self.reach)
             near = np.zeros(self.points.shape[0], dtype=np.uint8)
-            _candidates(model.coords_, model.active_, self.seen, n, self.points_x, self.points_y,
-                        kth, near)
+            _candidates(model.coords_, model.active_, self.seen, n, self.sorted_x, self.sorted_y,
+                        sorted_kth, wide, self.reach, near)
             _merge_new(model.coords_, model.active_, self.seen, n, self.points, self.best_d2,
-                       self.best_i, self.found, np.flatnonzero(near), changed)
+                       self.best_i, self.found, self.order[np.flatnonzero(near)], changed)
         self.seen = n
         weights = model.group_weights_
         if fresh or self.weights_seen is None or not np.array_equal(weights, self.weights_seen):

@@ -187,3 +187,30 @@ def test_incremental_evaluation_equals_a_fresh_one_through_growth_retirement_and
             model.retire(rng.choice(model.n_stored, size=model.n_stored // 3, replace=False))
         np.testing.assert_array_equal(evaluator.errors(), reaching_errors(arm, model, points),
                                       err_msg=f"after step {i}")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_candidate_pass_marks_exactly_the_test_points_a_sample_reaches(seed):
+    """``_candidates`` searches a slice of the x-sorted test points per sample (and every point
+    whose k-th neighbour is beyond the reach): it must mark exactly the points a brute-force pass
+    marks, samples on the slice's edges, wide and narrow points, retired samples included."""
+    from kt.evaluate import _candidates
+
+    rng = np.random.default_rng(seed)
+    points = rng.random((400, 2))
+    reach = 0.05
+    kth = rng.choice([0.0, 1e-4, reach * reach, 0.01, np.inf], size=len(points))
+    at_kth = np.sqrt(np.minimum(kth[100:150], 1.0))  # as far in x as the k-th neighbour
+    samples = np.concatenate([rng.random((150, 2)), points[:50] + [reach, 0.0],
+                              points[50:100] - [reach, 0.0],
+                              points[100:150] + np.stack([at_kth, np.zeros(50)], axis=1)])
+    active = (rng.random(len(samples)) < 0.9).astype(np.uint8)
+    order = np.argsort(points[:, 0], kind="stable")
+    sx, sy, skth = (np.ascontiguousarray(a) for a in (points[order, 0], points[order, 1], kth[order]))
+    wide = np.flatnonzero(skth > reach * reach)
+    out = np.zeros(len(points), dtype=np.uint8)
+    _candidates(samples, active, 0, len(samples), sx, sy, skth, wide, reach, out)
+    d2 = ((samples[active == 1, None, :] - points[None, order, :]) ** 2).sum(axis=2)
+    expected = (d2 <= skth[None, :]).any(axis=0)
+    np.testing.assert_array_equal(out.astype(bool), expected)
+    assert expected.sum() > 20 and (~expected).sum() > 20  # the case is not trivial either way
