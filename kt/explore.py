@@ -174,6 +174,12 @@ class GoalBabbling:
     parametric: object = None  # an MLPInverse that takes over prediction after the transfer
     window: int = 256  # own samples (the newest) each online update of ``parametric`` uses
 
+    def __post_init__(self) -> None:
+        # The arm's arrays, made once: kt-run calls explore() for every evaluation interval.
+        limits = self.arm.limits_array
+        self._lower, self._upper = limits[:, 0].copy(), limits[:, 1].copy()
+        self._lengths = self.arm.lengths_array
+
     def after_transfer(self, weight_decay_steps: float = 0.0, forgetting: Forgetting | None = None) -> None:
         """Start the transferred samples' weight decay and/or forgetting from this step on."""
         self.since_transfer = 0
@@ -194,8 +200,7 @@ class GoalBabbling:
 
     def explore(self, n_steps: int) -> None:
         """Run ``n_steps`` exploration steps (motor babbling first while the model is young)."""
-        limits = self.arm.limits_array
-        lower, upper = limits[:, 0].copy(), limits[:, 1].copy()
+        lower, upper = self._lower, self._upper
         babble = min(n_steps, max(0, self.motor_babbling - self.n_own))
         if self.model.n_stored == 0 and babble == 0 and n_steps > 0:
             babble = 1  # an empty model cannot predict: the first command is random
@@ -208,7 +213,7 @@ class GoalBabbling:
         if self.parametric is not None:
             self._explore_parametric(remaining, lower, upper, sigma)
             return
-        lengths = self.arm.lengths_array
+        lengths = self._lengths
         model = self.model
         while remaining > 0:
             steps = min(remaining, MAX_CHUNK)

@@ -124,13 +124,15 @@ class NearestNeighbourInverse:
         """Make room for ``n_more`` further samples (amortised doubling)."""
         n = self.n_stored
         capacity = self.q_.shape[0]
+        node_capacity = self.tree_[3].shape[0]
+        nodes_needed = int(self.state_[kdtree.N_NODES]) + n_more // 2 + 64
+        if n + n_more <= capacity and nodes_needed <= node_capacity:
+            return  # room enough (explore() reserves before every 60-step interval of a run)
         if n + n_more > capacity:
             capacity = max(2 * capacity, n + n_more)
             self.q_ = _grown(self.q_, capacity)
             self.group_ = _grown(self.group_, capacity)
             self.active_ = _grown(self.active_, capacity)
-        node_capacity = self.tree_[3].shape[0]
-        nodes_needed = int(self.state_[kdtree.N_NODES]) + n_more // 2 + 64
         if nodes_needed > node_capacity:
             node_capacity = max(2 * node_capacity, nodes_needed)
         self.tree_ = kdtree.grown(self.tree_, capacity, node_capacity)
