@@ -190,11 +190,7 @@ class Evaluator:
     def __init__(self, arm: PlanarArm, model: NearestNeighbourInverse, points: np.ndarray):
         self.arm, self.model, self.points = arm, model, np.ascontiguousarray(points)
         n = points.shape[0]
-        # For _candidates: the test points in x order, and a reach of three typical spacings.
-        self.order = np.argsort(self.points[:, 0], kind="stable")
-        self.sorted_x = np.ascontiguousarray(self.points[self.order, 0])
-        self.sorted_y = np.ascontiguousarray(self.points[self.order, 1])
-        self.reach = 3.0 * float(np.ptp(self.points, axis=0).max()) / np.sqrt(n) if n else 0.0
+        self.order = None  # the x order of the test points, made by the first merge (_by_x)
         self.best_d2 = np.empty((n, model.k))
         self.best_i = np.full((n, model.k), -1, dtype=np.int64)
         self.found = np.zeros(n, dtype=np.int64)
@@ -204,6 +200,15 @@ class Evaluator:
         self.parametric = None  # set when a parametric model takes over prediction
         limits = arm.limits_array
         self.lower, self.upper = limits[:, 0].copy(), limits[:, 1].copy()
+
+    def _by_x(self) -> None:
+        """For ``_candidates``: the test points in x order and a reach of three typical spacings
+        (made on first use: ``reaching_errors`` searches afresh and never needs them)."""
+        self.order = np.argsort(self.points[:, 0], kind="stable")
+        self.sorted_x = np.ascontiguousarray(self.points[self.order, 0])
+        self.sorted_y = np.ascontiguousarray(self.points[self.order, 1])
+        n = len(self.points)
+        self.reach = 3.0 * float(np.ptp(self.points, axis=0).max()) / np.sqrt(n) if n else 0.0
 
     def errors(self) -> np.ndarray:
         model = self.model
@@ -221,6 +226,8 @@ class Evaluator:
             _query_all(model.tree_, model.active_, self.points, self.best_d2, self.best_i,
                        self.found)
         else:
+            if self.order is None:
+                self._by_x()
             kth = np.empty(self.points.shape[0])
             _kth(self.best_d2, self.found, kth)
             sorted_kth = kth[self.order]

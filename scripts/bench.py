@@ -12,7 +12,10 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    ``GoalBabbling.explore(block)`` on the target arm of ``two_link`` and ``three_link``, with the
    composed default explorer settings, once the model holds 10^3, 10^4, 10^5, 10^6 samples
    (filling it is not timed). Each repeat continues the same explorer, so the model grows by one
-   block per repeat; the table says by how much. The flatness row is cost(10^6) / cost(10^3).
+   block per repeat; the table says by how much. A step's cost is a block's time less the fixed
+   cost of one ``explore`` call (the median of 21 ``explore(1)``), over the block's other steps,
+   so that short blocks at 10^3 carry no more call overhead than long ones at 10^6. The flatness
+   row is cost(10^6) / cost(10^3).
    The same at 10^3 and 10^6 with ``explorer.goal_region=workspace`` (goals inside the reachable
    set, none of them far from every sample), and, at 10^6, the query cost for box goals within
    1 cm of a sample and for farther ones.
@@ -277,7 +280,14 @@ def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points
         steps = int(min(block, max(100, n // 10)))
         n_start = model.n_stored
         gc.collect()
-        entry["kt_us"] = [timed(explorer.explore, steps) / steps * 1e6 for _ in range(repeats)]
+        # A step's own cost: a block's time less the fixed cost of one explore() call (the
+        # median time of explore(1), one step included), over the block's other steps. Without
+        # this, 100-step blocks at 10^3 would carry ~0.2 us of call overhead per step that
+        # 2000-step blocks at 10^6 do not, and flatter the flatness ratio.
+        one = float(np.median([timed(explorer.explore, 1) for _ in range(21)]))
+        entry["kt_us"] = [(timed(explorer.explore, steps) - one) / (steps - 1) * 1e6
+                          for _ in range(repeats)]
+        entry["call_us"] = one * 1e6
         entry["block"] = steps
         entry["range"] = (n_start, model.n_stored)
         log(f"  {arm_name} n={n:>9,}: kt {np.median(entry['kt_us']):8.2f} us/step"
@@ -536,7 +546,8 @@ def build_table(results, args) -> list[str]:
                 ratio = f"{b['median'] / s['median']:.0f}x"
             lo, hi = entry["range"]
             goal = GOALS["step_us_at_1e5"] if n == EVAL_SIZE else None
-            add(f"{label} ({entry['block']}-step blocks, n {lo:,}→{hi:,})", s, unit="us", ref=ref,
+            add(f"{label} ({entry['block']}-step blocks less one call's fixed cost, n {lo:,}→{hi:,})",
+                s, unit="us", ref=ref,
                 ratio=ratio, goal_text="≤ 15 us" if goal else "—", verdict_text=verdict(s["median"], goal))
         small, large = min(SIZES), max(n for n in SIZES if n <= max(args.sizes))
         if small in medians and large in medians and large != small:
