@@ -151,15 +151,6 @@ def _merge_new(coords, active, start, end, points, best_d2, best_i, found, rows,
 
 
 @njit(cache=True)
-def _query_all(tree, active, points, best_d2, best_i, found):
-    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty((kdtree.STACK_SIZE, points.shape[1] + 1))
-    for r in range(points.shape[0]):
-        found[r] = kdtree.knn(tree, active, points[r], best_d2.shape[1], stack_node, stack_bound,
-                              best_d2[r], best_i[r])
-
-
-@njit(cache=True)
 def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, points,
             lower, upper, lengths, rows, out):
     """For the test points ``rows``: the weighted mean command of the cached neighbourhood,
@@ -223,8 +214,8 @@ class Evaluator:
                  or _retired_neighbour(self.best_i, self.found, model.active_))
         changed = np.zeros(self.points.shape[0], dtype=np.bool_)
         if fresh:
-            _query_all(model.tree_, model.active_, self.points, self.best_d2, self.best_i,
-                       self.found)
+            kdtree.knn_many(model.tree_, model.active_, self.points, self.best_d2.shape[1],
+                            self.best_d2, self.best_i, self.found)
         else:
             if self.order is None:
                 self._by_x()

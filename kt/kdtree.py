@@ -29,8 +29,8 @@ compiled function: ``tree = (coords, bxy, bid, nodes, split, state, axes)``.
   node is made; later points only widen it).
 - ``state`` (6,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth, n_blocks, free_block]``.
 - ``axes``: the tuple ``(0, ..., dim - 1)``. Its length is part of the tree's type, so every
-  kernel compiles for its dimension: the loops over coordinates unroll (a query at 10^5 points
-  takes about 15 % less time than with the dimension read from an array's shape).
+  kernel compiles for its dimension and the loops over coordinates unroll (faster than reading
+  the dimension from an array's shape; a dispatch on the dimension inside ``knn`` was slower).
 
 Queries are exact. Equal distances are broken by the smaller index, so the answer does not depend
 on the shape of the tree (a brute-force search with the same rule gives the same neighbours).
@@ -473,14 +473,111 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
     exceeds the k-th best distance. Boxes of points, not cells of space: a goal outside the
     workspace would otherwise reach every cell along the workspace's edge.
     """
-    coords, bxy, bid, nodes, split, state, axes = tree
-    dim = len(axes)
+    split, dim = tree[4], len(tree[6])
     slack = _slack(split, query, dim)
     x, y = _plane(query, dim)
-    found = 0
     stack_node[0] = 0
     stack_box[0, 0] = _bound(split, 0, query, x, y, slack, dim)
-    top = 1
+    return _search(tree, active, query, k, stack_node, stack_box, best_d2, best_i, -1, 1, slack,
+                   x, y, dim)
+
+
+LANES = 4  # queries whose first descents knn_many interleaves
+
+
+@njit(cache=True)
+def knn_many(tree, active, queries, k, best_d2, best_i, found):
+    """``knn`` for every row of ``queries`` (independent: the tree does not change between them),
+    into the rows of ``best_d2``, ``best_i`` and ``found``, with the same answers.
+
+    The first descents of ``LANES`` queries advance together, a level of each in turn: each
+    level waits on the loads and the bound arithmetic of the one before, and the descents of
+    other queries fill that wait (a fresh evaluation of 10^4 points: the ``eval`` rows of
+    ``make bench``).
+    """
+    nodes, split, dim = tree[3], tree[4], len(tree[6])
+    stack_node = np.empty((LANES, STACK_SIZE), dtype=np.int64)
+    stack_box = np.empty((LANES, STACK_SIZE, 1))
+    node = np.zeros(LANES, dtype=np.int64)
+    top = np.zeros(LANES, dtype=np.int64)
+    slack = np.zeros(LANES)
+    xs = np.zeros(LANES)
+    ys = np.zeros(LANES)
+    for first in range(0, queries.shape[0], LANES):
+        lanes = min(LANES, queries.shape[0] - first)
+        for w in range(lanes):
+            slack[w] = _slack(split, queries[first + w], dim)
+            xs[w], ys[w] = _plane(queries[first + w], dim)
+            node[w] = 0
+            top[w] = 0
+        descending = True
+        while descending:
+            descending = False
+            for w in range(lanes):
+                if nodes[node[w], LEFT] != -1:
+                    node[w], top[w] = _descend_one(nodes, split, queries[first + w], xs[w], ys[w],
+                                                   slack[w], dim, stack_node[w], stack_box[w],
+                                                   node[w], top[w])
+                    descending = True
+        for w in range(lanes):
+            r = first + w
+            found[r] = _search(tree, active, queries[r], k, stack_node[w], stack_box[w], best_d2[r],
+                               best_i[r], node[w], top[w], slack[w], xs[w], ys[w], dim)
+
+
+@njit(cache=True, inline="always")
+def _descend_one(nodes, split, query, x, y, slack, dim, stack_node, stack_box, node, top):
+    """One level of a first descent: on to the child with the nearer box, the other pushed at
+    ``top`` (while fewer than k points are known nothing can be skipped). Returns both anew."""
+    left = nodes[node, LEFT]
+    d_left = _bound(split, left, query, x, y, slack, dim)
+    d_right = _bound(split, left + 1, query, x, y, slack, dim)
+    if d_left <= d_right:
+        stack_node[top], stack_box[top, 0] = left + 1, d_right
+        return left, top + 1
+    stack_node[top], stack_box[top, 0] = left, d_left
+    return left + 1, top + 1
+
+
+@njit(cache=True, inline="always")
+def _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, dim):
+    """Offer the active points of leaf ``node`` to the k best; returns the new count."""
+    block = nodes[node, HEAD]
+    left_in_leaf = nodes[node, COUNT]
+    # In a leaf of identical points listed in index order, only the first k active can win.
+    budget = k if nodes[node, FLAGS] == SAME else -1
+    while block != -1 and budget != 0:
+        slots = min(left_in_leaf, LEAF_SIZE)
+        for j in range(slots):
+            d2 = 0.0
+            for c in range(dim):
+                delta = bxy[block, j, c] - query[c]
+                d2 += delta * delta
+            # The distance first: most points lose on it, and then their flags go unread.
+            if found < k or d2 <= best_d2[k - 1]:
+                if active[bid[block, j]]:
+                    found = _offer(best_d2, best_i, found, k, d2, bid[block, j])
+                    budget -= 1
+                    if budget == 0:
+                        break
+            elif budget > 0:  # identical points: the rest are just as far
+                budget = 0
+                break
+        left_in_leaf -= slots
+        block = bid[block, NEXT]
+    return found
+
+
+@njit(cache=True, inline="always")
+def _search(tree, active, query, k, stack_node, stack_box, best_d2, best_i, leaf, top, slack, x,
+            y, dim):
+    """The search from a stack of subtrees (and first the points of ``leaf``, unless it is -1):
+    each subtree whose bound does not exceed the k-th best distance found so far is visited,
+    nearer child first, the other child pushed."""
+    coords, bxy, bid, nodes, split, state, axes = tree
+    found = 0
+    if leaf != -1:
+        found = _scan_leaf(bxy, bid, active, query, k, nodes, leaf, 0, best_d2, best_i, dim)
     while top > 0:
         top -= 1
         node = stack_node[top]
@@ -488,7 +585,7 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
             continue
         while nodes[node, LEFT] != -1:
             left = nodes[node, LEFT]
-            right = left + 1  # children are made in pairs (_split_leaf)
+            right = left + 1
             d_left = _bound(split, left, query, x, y, slack, dim)
             d_right = _bound(split, right, query, x, y, slack, dim)
             if d_left <= d_right:
@@ -505,29 +602,7 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
             node = near
         if node == -1:
             continue
-        block = nodes[node, HEAD]
-        left_in_leaf = nodes[node, COUNT]
-        # In a leaf of identical points listed in index order, only the first k active can win.
-        budget = k if nodes[node, FLAGS] == SAME else -1
-        while block != -1 and budget != 0:
-            slots = min(left_in_leaf, LEAF_SIZE)
-            for j in range(slots):
-                d2 = 0.0
-                for c in range(dim):
-                    delta = bxy[block, j, c] - query[c]
-                    d2 += delta * delta
-                # The distance first: most points lose on it, and then their flags go unread.
-                if found < k or d2 <= best_d2[k - 1]:
-                    if active[bid[block, j]]:
-                        found = _offer(best_d2, best_i, found, k, d2, bid[block, j])
-                        budget -= 1
-                        if budget == 0:
-                            break
-                elif budget > 0:  # identical points: the rest are just as far
-                    budget = 0
-                    break
-            left_in_leaf -= slots
-            block = bid[block, NEXT]
+        found = _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, dim)
     return found
 
 

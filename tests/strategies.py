@@ -130,13 +130,26 @@ def brute_knn(points, active, query, k):
     return idx[order], d2[order]
 
 
+def tree_knn_many(model, queries, k):
+    """``kdtree.knn_many`` on all ``queries`` at once: a list of (indices, squared distances)."""
+    queries = np.ascontiguousarray(queries, dtype=float)
+    best_d2, best_i = np.empty((len(queries), k)), np.empty((len(queries), k), dtype=np.int64)
+    found = np.empty(len(queries), dtype=np.int64)
+    kdtree.knn_many(model.tree_, model.active_, queries, k, best_d2, best_i, found)
+    return [(best_i[r, :found[r]], best_d2[r, :found[r]]) for r in range(len(queries))]
+
+
 def assert_knn_matches_brute_force(model, points, active, queries, ks):
+    """``knn`` per query and ``knn_many`` on the whole batch (its lanes interleaved, a batch
+    that is not a multiple of the lanes included) both return the brute-force answer."""
     for k in ks:
-        for query in queries:
+        for query, (many_i, many_d2) in zip(queries, tree_knn_many(model, queries, k)):
             got_i, got_d2 = tree_knn(model, query, k)
             want_i, want_d2 = brute_knn(points, active, query, k)
             np.testing.assert_array_equal(got_i, want_i, err_msg=f"k={k}, query={query}")
             np.testing.assert_array_equal(got_d2, want_d2)
+            np.testing.assert_array_equal(many_i, want_i, err_msg=f"knn_many, k={k}, query={query}")
+            np.testing.assert_array_equal(many_d2, want_d2)
 
 
 def tree_within(model, query, radius):
