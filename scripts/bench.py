@@ -12,7 +12,9 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    ``GoalBabbling.explore(block)`` on the target arm of ``two_link`` and ``three_link``, with the
    composed default explorer settings, once the model holds 10^3, 10^4, 10^5, 10^6 samples
    (filling it is not timed). Each repeat continues the same explorer, so the model grows by one
-   block per repeat; the table says by how much. A step's cost is a block's time less the fixed
+   block per repeat; the table says by how much. Up to 10^4 samples, where a block lasts well
+   under a millisecond and is easily disturbed, each of at least 15 repeats starts from the same
+   model instead (its arrays restored in place). A step's cost is a block's time less the fixed
    cost of one ``explore`` call (the median of 21 ``explore(1)``), over the block's other steps,
    so that short blocks at 10^3 carry no more call overhead than long ones at 10^6. The flatness
    row is cost(10^6) / cost(10^3).
@@ -73,6 +75,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ARMS = ("two_link", "three_link")
 SIZES = (1_000, 10_000, 100_000, 1_000_000)
 BRUTE_STEPS = {1_000: 400, 10_000: 200, 100_000: 30}  # steps per repeat of the reference
+RESTORE_UP_TO = 10_000  # sizes whose short blocks repeat from the same model
 EVAL_SIZE = 100_000
 EVAL_POINTS = 10_000
 GOALS = {
@@ -178,6 +181,13 @@ def fill(explorer, n: int, deadline: float) -> bool:
     return True
 
 
+def model_arrays(model) -> list:
+    """The arrays a step writes to: the tree's (``nodes`` and ``split`` share one buffer) and the
+    per-sample arrays. Restoring their contents restores the model."""
+    coords, bxy, bid, nodes, split, state, _ = model.tree_
+    return [coords, bxy, bid, nodes, split, state, model.q_, model.group_, model.active_]
+
+
 def model_nbytes(model) -> int:
     """Bytes of the arrays in use: the tree's rows up to its counts, and the per-sample arrays."""
     from kt import kdtree
@@ -278,18 +288,33 @@ def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points
                 times.append(timed(loop) / steps * 1e6)
             entry["brute_us"] = times
         steps = int(min(block, max(100, n // 10)))
-        n_start = model.n_stored
         gc.collect()
         # A step's own cost: a block's time less the fixed cost of one explore() call (the
         # median time of explore(1), one step included), over the block's other steps. Without
         # this, 100-step blocks at 10^3 would carry ~0.2 us of call overhead per step that
         # 2000-step blocks at 10^6 do not, and flatter the flatness ratio.
         one = float(np.median([timed(explorer.explore, 1) for _ in range(21)]))
-        entry["kt_us"] = [(timed(explorer.explore, steps) - one) / (steps - 1) * 1e6
-                          for _ in range(repeats)]
+        n_start = model.n_stored
+        if n <= RESTORE_UP_TO:
+            # Short blocks are easily disturbed: more repeats, each from the same model (its
+            # arrays restored in place), so that n does not drift with the repeats.
+            model.reserve(steps + 1)
+            saved, n_own = [a.copy() for a in model_arrays(model)], explorer.n_own
+            times = []
+            for _ in range(max(repeats, 15)):
+                times.append(timed(explorer.explore, steps))
+                for a, copy in zip(model_arrays(model), saved):
+                    a[...] = copy
+                explorer.n_own = n_own
+            n_end = n_start + steps
+        else:
+            times = [timed(explorer.explore, steps) for _ in range(repeats)]
+            n_end = model.n_stored
+        entry["kt_us"] = [(t - one) / (steps - 1) * 1e6 for t in times]
         entry["call_us"] = one * 1e6
         entry["block"] = steps
-        entry["range"] = (n_start, model.n_stored)
+        entry["range"] = (n_start, n_end)
+        entry["restored"] = n <= RESTORE_UP_TO
         log(f"  {arm_name} n={n:>9,}: kt {np.median(entry['kt_us']):8.2f} us/step"
             + (f", brute {np.median(entry['brute_us']):8.1f} us/step" if "brute_us" in entry else "")
             + f" (filled in {build_s:.1f} s)")
@@ -546,8 +571,9 @@ def build_table(results, args) -> list[str]:
                 ratio = f"{b['median'] / s['median']:.0f}x"
             lo, hi = entry["range"]
             goal = GOALS["step_us_at_1e5"] if n == EVAL_SIZE else None
-            add(f"{label} ({entry['block']}-step blocks less one call's fixed cost, n {lo:,}→{hi:,})",
-                s, unit="us", ref=ref,
+            how = "each from the same model" if entry.get("restored") else "the model growing"
+            add(f"{label} ({entry['block']}-step blocks less one call's fixed cost, {how}, "
+                f"n {lo:,}→{hi:,})", s, unit="us", ref=ref,
                 ratio=ratio, goal_text="≤ 15 us" if goal else "—", verdict_text=verdict(s["median"], goal))
         small, large = min(SIZES), max(n for n in SIZES if n <= max(args.sizes))
         if small in medians and large in medians and large != small:
