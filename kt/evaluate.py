@@ -88,19 +88,6 @@ def _mark_all(x, y, xs, ys, kth, out):
         _mark(x, y, xs, ys, kth, i, out)
 
 
-@njit(cache=True, inline="always")
-def _bisect(sorted_values, value):
-    """The number of ``sorted_values`` below ``value``."""
-    lo, hi = 0, sorted_values.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if sorted_values[mid] < value:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
 @njit(cache=True)
 def _candidates(coords, active, start, end, sorted_x, sorted_y, sorted_kth, wide, reach, out):
     """``out[i] = 1`` for the test points (in x order) some sample of ``start..end-1`` is at least
@@ -118,7 +105,7 @@ def _candidates(coords, active, start, end, sorted_x, sorted_y, sorted_kth, wide
         for i in wide:
             _mark(x, y, sorted_x, sorted_y, sorted_kth, i, out)
         pad = 1.001 * reach + 1e-12 * abs(x)  # wider than reach by far more than any rounding
-        near = slice(_bisect(sorted_x, x - pad), _bisect(sorted_x, x + pad))
+        near = slice(np.searchsorted(sorted_x, x - pad), np.searchsorted(sorted_x, x + pad))
         _mark_all(x, y, sorted_x[near], sorted_y[near], sorted_kth[near], out[near])
 
 
