@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from kt import kdtree
-from kt.models import NearestNeighbourInverse, weighted_command
+from kt.models import NearestNeighbourInverse, weighted_commands
 from kt.robots import PlanarArm, planar_forward_one
 
 
@@ -142,13 +142,14 @@ def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weig
             lower, upper, lengths, rows, out):
     """For the test points ``rows``: the weighted mean command of the cached neighbourhood,
     executed; its distance to the test point into ``out``."""
+    commands = np.empty((points.shape[0], q_store.shape[1]))
+    weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
+                      rows, commands)
     q = np.empty(q_store.shape[1])
     x = np.empty(2)
     for r in rows:
-        weighted_command(q_store, group, group_weights, best_d2[r], best_i[r], found[r],
-                         distance_weighted, q)
         for c in range(q.shape[0]):
-            q[c] = min(max(q[c], lower[c]), upper[c])
+            q[c] = min(max(commands[r, c], lower[c]), upper[c])
         planar_forward_one(q, lengths, x)
         out[r] = np.sqrt((x[0] - points[r, 0]) ** 2 + (x[1] - points[r, 1]) ** 2)
 

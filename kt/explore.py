@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from kt import kdtree
-from kt.models import OWN, NearestNeighbourInverse, predict_one
+from kt.models import OWN, NearestNeighbourInverse, weighted_commands
 from kt.robots import PlanarArm, planar_forward_one
 
 GOAL_REGIONS = ("box", "workspace")
@@ -94,11 +94,13 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
     """
     coords, state = tree[0], tree[5]
     d = q_store.shape[1]
-    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty((kdtree.STACK_SIZE, coords.shape[1] + 1))
-    best_d2 = np.empty(k)
-    best_i = np.empty(k, dtype=np.int64)
-    q = np.empty(d)
+    stack_node = np.empty((1, kdtree.STACK_SIZE), dtype=np.int64)
+    stack_bound = np.empty((1, kdtree.STACK_SIZE))
+    best_d2 = np.empty((1, k))  # one row: the step's neighbours
+    best_i = np.empty((1, k), dtype=np.int64)
+    found = np.zeros(1, dtype=np.int64)
+    row = np.zeros(1, dtype=np.int64)
+    q = np.zeros((1, d))
     scaled = np.empty(d)
     hits = np.empty(256, dtype=np.int64)
     forgetting = f_radius > 0.0 and f_tree[5][kdtree.N_POINTS] > 0
@@ -108,10 +110,11 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
                 group_weights[1] = max(weight0 * np.exp(-since_transfer / decay_steps), 1e-300)
             since_transfer += 1
         n = state[kdtree.N_POINTS]
-        predict_one(q_store, tree, group, active, goals[s], k, distance_weighted, group_weights,
-                    stack_node, stack_bound, best_d2, best_i, q)
+        found[0] = kdtree.knn(tree, active, goals[s], k, stack_node, stack_bound, best_d2, best_i, 0)
+        weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
+                          row, q)
         for c in range(d):
-            value = q[c] + noise[s, c]
+            value = q[0, c] + noise[s, c]
             q_store[n, c] = min(max(value, lower[c]), upper[c])
         planar_forward_one(q_store[n], lengths, coords[n])
         group[n] = 0
@@ -120,10 +123,10 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
         if forgetting:
             for c in range(d):
                 scaled[c] = (q_store[n, c] - lower[c]) / (upper[c] - lower[c])
-            found = hits.shape[0]
-            while found == hits.shape[0]:
-                found = kdtree.within(f_tree, f_active, scaled, f_radius, stack_node, hits)
-                for j in range(found):
+            count = hits.shape[0]
+            while count == hits.shape[0]:
+                count = kdtree.within(f_tree, f_active, scaled, f_radius, stack_node, hits)
+                for j in range(count):
                     f_active[hits[j]] = 0
                     active[f_index[hits[j]]] = 0
     return since_transfer

@@ -142,16 +142,23 @@ def _plane(point, dim):
 
 
 @njit(cache=True, inline="always")
-def _widen(split, node, point_coords, dim):
-    """Grow a node's boxes to hold one point (of ``dim`` coordinates)."""
+def _plane_of(points, row, dim):
+    """``_plane`` of row ``row`` of ``points`` (no view: a view made per call costs a reference
+    count, in a loop that is most of the work)."""
+    return points[row, 0], points[row, min(1, dim - 1)] * (dim > 1)
+
+
+@njit(cache=True, inline="always")
+def _widen(split, node, points, row, dim):
+    """Grow a node's boxes to hold one point, row ``row`` of ``points``."""
     for c in range(dim):
-        v = point_coords[c]
+        v = points[row, c]
         if v < split[node, 1 + c]:
             split[node, 1 + c] = v
         if v > split[node, 1 + dim + c]:
             split[node, 1 + dim + c] = v
     r = 1 + 2 * dim
-    x, y = _plane(point_coords, dim)
+    x, y = _plane_of(points, row, dim)
     cos, sin = split[node, r], split[node, r + 1]
     u = cos * x + sin * y
     w = cos * y - sin * x
@@ -216,18 +223,18 @@ def _bound(split, node, query, x, y, slack, dim):
 
 
 @njit(cache=True, inline="always")
-def _offer(best_d2, best_i, found, k, d2, p):
-    """Put point ``p`` at squared distance ``d2`` into the sorted k best if it belongs there (ties
-    to the smaller index); returns the new count."""
-    if found == k and (d2 > best_d2[k - 1] or (d2 == best_d2[k - 1] and p > best_i[k - 1])):
+def _offer(best_d2, best_i, row, found, k, d2, p):
+    """Put point ``p`` at squared distance ``d2`` into the sorted k best of row ``row`` if it
+    belongs there (ties to the smaller index); returns the new count."""
+    if found == k and (d2 > best_d2[row, k - 1] or (d2 == best_d2[row, k - 1] and p > best_i[row, k - 1])):
         return found
     i = found if found < k else k - 1
-    while i > 0 and (best_d2[i - 1] > d2 or (best_d2[i - 1] == d2 and best_i[i - 1] > p)):
-        best_d2[i] = best_d2[i - 1]
-        best_i[i] = best_i[i - 1]
+    while i > 0 and (best_d2[row, i - 1] > d2 or (best_d2[row, i - 1] == d2 and best_i[row, i - 1] > p)):
+        best_d2[row, i] = best_d2[row, i - 1]
+        best_i[row, i] = best_i[row, i - 1]
         i -= 1
-    best_d2[i] = d2
-    best_i[i] = p
+    best_d2[row, i] = d2
+    best_i[row, i] = p
     return found + 1 if found < k else k
 
 
@@ -245,7 +252,7 @@ def _orient(split, node, points, dim_split, value, side):
     my = 0.0
     for j in range(points.shape[0]):
         if (points[j, dim_split] < value) == side:
-            x, y = _plane(points[j], points.shape[1])
+            x, y = _plane_of(points, j, points.shape[1])
             mx += x
             my += y
             m += 1
@@ -256,7 +263,7 @@ def _orient(split, node, points, dim_split, value, side):
     sxy = 0.0
     for j in range(points.shape[0]):
         if (points[j, dim_split] < value) == side:
-            x, y = _plane(points[j], points.shape[1])
+            x, y = _plane_of(points, j, points.shape[1])
             sxx += (x - mx) * (x - mx)
             syy += (y - my) * (y - my)
             sxy += (x - mx) * (y - my)
@@ -308,10 +315,10 @@ def _new_leaf(nodes, split, node, dim):
 
 
 @njit(cache=True, inline="always")
-def _append(bxy, bid, nodes, split, state, node, point, point_coords, dim):
-    """Put point ``point`` (coordinates ``point_coords``) at the end of a leaf, keeping its flags
-    and boxes true."""
-    _widen(split, node, point_coords, dim)
+def _append(bxy, bid, nodes, split, state, node, point, points, row, dim):
+    """Put point ``point`` (coordinates: row ``row`` of ``points``) at the end of a leaf, keeping
+    its flags and boxes true."""
+    _widen(split, node, points, row, dim)
     count = nodes[node, COUNT]
     slot = count % LEAF_SIZE
     tail = nodes[node, TAIL]
@@ -321,7 +328,7 @@ def _append(bxy, bid, nodes, split, state, node, point, point_coords, dim):
         if nodes[node, FLAGS] & SAME:
             head = nodes[node, HEAD]
             for c in range(dim):
-                if point_coords[c] != bxy[head, 0, c]:
+                if points[row, c] != bxy[head, 0, c]:
                     nodes[node, FLAGS] &= ~SAME
                     break
     if count == 0:
@@ -334,7 +341,7 @@ def _append(bxy, bid, nodes, split, state, node, point, point_coords, dim):
         tail = block
         nodes[node, TAIL] = tail
     for c in range(dim):
-        bxy[tail, slot, c] = point_coords[c]
+        bxy[tail, slot, c] = points[row, c]
     bid[tail, slot] = point
     nodes[node, COUNT] = count + 1
 
@@ -392,7 +399,7 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
     _orient(split, right, points, best_dim, value, False)
     for j in range(count):
         child = left if points[j, best_dim] < value else right
-        _append(bxy, bid, nodes, split, state, child, members[j], points[j], dim)
+        _append(bxy, bid, nodes, split, state, child, members[j], points, j, dim)
     nodes[node, DIM] = best_dim
     nodes[node, LEFT] = left
     nodes[node, RIGHT] = right
@@ -409,14 +416,14 @@ def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes):
     node = 0
     depth = 0
     while nodes[node, LEFT] != -1:
-        _widen(split, node, coords[point], dim)
+        _widen(split, node, coords, point, dim)
         if coords[point, nodes[node, DIM]] < split[node, 0]:
             node = nodes[node, LEFT]
         else:
             node = nodes[node, RIGHT]
         depth += 1
     was_same = nodes[node, FLAGS] & SAME
-    _append(bxy, bid, nodes, split, state, node, point, coords[point], dim)
+    _append(bxy, bid, nodes, split, state, node, point, coords, point, dim)
     count = nodes[node, COUNT]
     same = nodes[node, FLAGS] & SAME
     # Split a full leaf, unless its points are all identical; a leaf of duplicates splits as soon
@@ -458,15 +465,19 @@ def insert(tree, point):
 
 
 # ----------------------------------------------------------------------------- queries
-def new_stack(dim: int):
-    """Work arrays for ``knn``: node indices and, per entry, the squared distance from the query
-    to the node's box (column 0; the other columns are spare)."""
-    return np.empty(STACK_SIZE, dtype=np.int64), np.empty((STACK_SIZE, dim + 1))
+def new_stack(lanes: int = 1):
+    """Work arrays for ``knn`` and ``within``, a row per lane: node indices and, per entry, the
+    squared distance from the query to the node's boxes."""
+    return np.empty((lanes, STACK_SIZE), dtype=np.int64), np.empty((lanes, STACK_SIZE))
 
 
 @njit(cache=True)
-def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
-    """The k nearest active points to ``query``: fills ``best_d2``/``best_i`` sorted, returns how many.
+def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i, row):
+    """The k nearest active points to ``query``: fills row ``row`` of ``best_d2``/``best_i``
+    (rows of k) sorted, returns how many. The stacks are ``new_stack()``'s (lane 0 is used).
+
+    Rows and lanes, not one-dimensional arrays: a view made per call (``best_d2[r]``) costs a
+    reference count, atomic, and the loops that call this are short.
 
     ``active[i] == 0`` hides point i. Ties in distance go to the smaller index. A subtree is
     skipped when its bound (``_bound``: the distance from the query to the boxes of its points)
@@ -476,10 +487,10 @@ def knn(tree, active, query, k, stack_node, stack_box, best_d2, best_i):
     split, dim = tree[4], len(tree[6])
     slack = _slack(split, query, dim)
     x, y = _plane(query, dim)
-    stack_node[0] = 0
+    stack_node[0, 0] = 0
     stack_box[0, 0] = _bound(split, 0, query, x, y, slack, dim)
-    return _search(tree, active, query, k, stack_node, stack_box, best_d2, best_i, -1, 1, slack,
-                   x, y, dim)
+    return _search(tree, active, query, k, stack_node, stack_box, 0, best_d2, best_i, row, -1, 1,
+                   slack, x, y, dim)
 
 
 LANES = 4  # queries whose first descents knn_many interleaves
@@ -496,8 +507,7 @@ def knn_many(tree, active, queries, k, best_d2, best_i, found):
     ``make bench``).
     """
     nodes, split, dim = tree[3], tree[4], len(tree[6])
-    stack_node = np.empty((LANES, STACK_SIZE), dtype=np.int64)
-    stack_box = np.empty((LANES, STACK_SIZE, 1))
+    stack_node, stack_box = np.empty((LANES, STACK_SIZE), dtype=np.int64), np.empty((LANES, STACK_SIZE))
     node = np.zeros(LANES, dtype=np.int64)
     top = np.zeros(LANES, dtype=np.int64)
     slack = np.zeros(LANES)
@@ -516,32 +526,34 @@ def knn_many(tree, active, queries, k, best_d2, best_i, found):
             for w in range(lanes):
                 if nodes[node[w], LEFT] != -1:
                     node[w], top[w] = _descend_one(nodes, split, queries[first + w], xs[w], ys[w],
-                                                   slack[w], dim, stack_node[w], stack_box[w],
+                                                   slack[w], dim, stack_node, stack_box, w,
                                                    node[w], top[w])
                     descending = True
         for w in range(lanes):
             r = first + w
-            found[r] = _search(tree, active, queries[r], k, stack_node[w], stack_box[w], best_d2[r],
-                               best_i[r], node[w], top[w], slack[w], xs[w], ys[w], dim)
+            found[r] = _search(tree, active, queries[r], k, stack_node, stack_box, w, best_d2,
+                               best_i, r, node[w], top[w], slack[w], xs[w], ys[w], dim)
 
 
 @njit(cache=True, inline="always")
-def _descend_one(nodes, split, query, x, y, slack, dim, stack_node, stack_box, node, top):
+def _descend_one(nodes, split, query, x, y, slack, dim, stack_node, stack_box, lane, node, top):
     """One level of a first descent: on to the child with the nearer box, the other pushed at
-    ``top`` (while fewer than k points are known nothing can be skipped). Returns both anew."""
+    ``top`` of the lane's stack (while fewer than k points are known nothing can be skipped).
+    Returns both anew."""
     left = nodes[node, LEFT]
     d_left = _bound(split, left, query, x, y, slack, dim)
     d_right = _bound(split, left + 1, query, x, y, slack, dim)
     if d_left <= d_right:
-        stack_node[top], stack_box[top, 0] = left + 1, d_right
+        stack_node[lane, top], stack_box[lane, top] = left + 1, d_right
         return left, top + 1
-    stack_node[top], stack_box[top, 0] = left, d_left
+    stack_node[lane, top], stack_box[lane, top] = left, d_left
     return left + 1, top + 1
 
 
 @njit(cache=True, inline="always")
-def _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, dim):
-    """Offer the active points of leaf ``node`` to the k best; returns the new count."""
+def _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, row, dim):
+    """Offer the active points of leaf ``node`` to the k best of row ``row``; returns the new
+    count."""
     block = nodes[node, HEAD]
     left_in_leaf = nodes[node, COUNT]
     # In a leaf of identical points listed in index order, only the first k active can win.
@@ -554,9 +566,9 @@ def _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, 
                 delta = bxy[block, j, c] - query[c]
                 d2 += delta * delta
             # The distance first: most points lose on it, and then their flags go unread.
-            if found < k or d2 <= best_d2[k - 1]:
+            if found < k or d2 <= best_d2[row, k - 1]:
                 if active[bid[block, j]]:
-                    found = _offer(best_d2, best_i, found, k, d2, bid[block, j])
+                    found = _offer(best_d2, best_i, row, found, k, d2, bid[block, j])
                     budget -= 1
                     if budget == 0:
                         break
@@ -569,19 +581,19 @@ def _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, 
 
 
 @njit(cache=True, inline="always")
-def _search(tree, active, query, k, stack_node, stack_box, best_d2, best_i, leaf, top, slack, x,
-            y, dim):
-    """The search from a stack of subtrees (and first the points of ``leaf``, unless it is -1):
-    each subtree whose bound does not exceed the k-th best distance found so far is visited,
-    nearer child first, the other child pushed."""
+def _search(tree, active, query, k, stack_node, stack_box, lane, best_d2, best_i, row, leaf, top,
+            slack, x, y, dim):
+    """The search from the lane's stack of subtrees (and first the points of ``leaf``, unless it
+    is -1) into row ``row`` of the k best: each subtree whose bound does not exceed the k-th best
+    distance found so far is visited, nearer child first, the other child pushed."""
     coords, bxy, bid, nodes, split, state, axes = tree
     found = 0
     if leaf != -1:
-        found = _scan_leaf(bxy, bid, active, query, k, nodes, leaf, 0, best_d2, best_i, dim)
+        found = _scan_leaf(bxy, bid, active, query, k, nodes, leaf, 0, best_d2, best_i, row, dim)
     while top > 0:
         top -= 1
-        node = stack_node[top]
-        if found == k and stack_box[top, 0] > best_d2[k - 1]:
+        node = stack_node[lane, top]
+        if found == k and stack_box[lane, top] > best_d2[row, k - 1]:
             continue
         while nodes[node, LEFT] != -1:
             left = nodes[node, LEFT]
@@ -592,17 +604,17 @@ def _search(tree, active, query, k, stack_node, stack_box, best_d2, best_i, leaf
                 near, far, d_near, d_far = left, right, d_left, d_right
             else:
                 near, far, d_near, d_far = right, left, d_right, d_left
-            if found < k or d_far <= best_d2[k - 1]:
-                stack_node[top] = far
-                stack_box[top, 0] = d_far
+            if found < k or d_far <= best_d2[row, k - 1]:
+                stack_node[lane, top] = far
+                stack_box[lane, top] = d_far
                 top += 1
-            if found == k and d_near > best_d2[k - 1]:
+            if found == k and d_near > best_d2[row, k - 1]:
                 node = -1
                 break
             node = near
         if node == -1:
             continue
-        found = _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, dim)
+        found = _scan_leaf(bxy, bid, active, query, k, nodes, node, found, best_d2, best_i, row, dim)
     return found
 
 
@@ -610,7 +622,8 @@ def _search(tree, active, query, k, stack_node, stack_box, best_d2, best_i, leaf
 def within(tree, active, query, radius, stack_node, out):
     """Indices of active points within ``radius`` of ``query`` into ``out``; returns how many.
 
-    Stops when ``out`` is full. Subtrees are skipped by their bound, as in ``knn``.
+    Stops when ``out`` is full. Subtrees are skipped by their bound, as in ``knn``; the stack is
+    lane 0 of ``stack_node`` (``new_stack()``).
     """
     coords, bxy, bid, nodes, split, state, axes = tree
     dim = len(axes)
@@ -618,16 +631,16 @@ def within(tree, active, query, radius, stack_node, out):
     slack = _slack(split, query, dim)
     x, y = _plane(query, dim)
     count = 0
-    stack_node[0] = 0
+    stack_node[0, 0] = 0
     top = 1
     while top > 0:
         top -= 1
-        node = stack_node[top]
+        node = stack_node[0, top]
         if _bound(split, node, query, x, y, slack, dim) > r2:
             continue
         if nodes[node, LEFT] != -1:
-            stack_node[top] = nodes[node, RIGHT]
-            stack_node[top + 1] = nodes[node, LEFT]
+            stack_node[0, top] = nodes[node, RIGHT]
+            stack_node[0, top + 1] = nodes[node, LEFT]
             top += 2
             continue
         block = nodes[node, HEAD]

@@ -25,52 +25,52 @@ WEIGHTS = ("distance", "uniform")
 
 
 @njit(cache=True)
-def weighted_command(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, out):
-    """The weighted mean (d,) into ``out`` of the commands of ``found`` neighbours, nearest first."""
+def weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
+                      rows, out):
+    """For each row r of ``rows``: the weighted mean (d,) into ``out[r]`` of the commands of the
+    ``found[r]`` neighbours in row r of ``best_d2``/``best_i``, nearest first (a row without
+    neighbours is left as it is).
+
+    One call for many rows: a call per row made the call, not the arithmetic, most of the cost.
+    """
     d = q_store.shape[1]
-    for c in range(d):
-        out[c] = 0.0
-    exact = distance_weighted and best_d2[0] == 0.0
-    total = 0.0
-    for j in range(found):
-        if exact and best_d2[j] != 0.0:
-            break
-        p = best_i[j]
-        w = group_weights[group[p]]
-        if distance_weighted and not exact:
-            w = w / np.sqrt(best_d2[j])
-        total += w
+    q = np.empty(d)
+    for r in rows:
+        if found[r] == 0:
+            continue
         for c in range(d):
-            out[c] += w * q_store[p, c]
-    if total == 0.0:  # every squared distance overflowed (a goal ~1e154 m away): weigh alike
-        for j in range(found):
-            w = group_weights[group[best_i[j]]]
+            q[c] = 0.0
+        exact = distance_weighted and best_d2[r, 0] == 0.0
+        total = 0.0
+        for j in range(found[r]):
+            if exact and best_d2[r, j] != 0.0:
+                break
+            p = best_i[r, j]
+            w = group_weights[group[p]]
+            if distance_weighted and not exact:
+                w = w / np.sqrt(best_d2[r, j])
             total += w
             for c in range(d):
-                out[c] += w * q_store[best_i[j], c]
-    for c in range(d):
-        out[c] /= total
-
-
-@njit(cache=True)
-def predict_one(q_store, tree, group, active, goal, k, distance_weighted, group_weights,
-                stack_node, stack_bound, best_d2, best_i, out):
-    """Weighted k-NN prediction for one goal into ``out`` (d,); returns the neighbours used."""
-    found = kdtree.knn(tree, active, goal, k, stack_node, stack_bound, best_d2, best_i)
-    if found > 0:
-        weighted_command(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, out)
-    return found
+                q[c] += w * q_store[p, c]
+        if total == 0.0:  # every squared distance overflowed (a goal ~1e154 m away): weigh alike
+            for j in range(found[r]):
+                w = group_weights[group[best_i[r, j]]]
+                total += w
+                for c in range(d):
+                    q[c] += w * q_store[best_i[r, j], c]
+        for c in range(d):
+            out[r, c] = q[c] / total
 
 
 @njit(cache=True)
 def predict_many(q_store, tree, group, active, goals, k, distance_weighted, group_weights, out):
-    stack_node = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
-    stack_bound = np.empty((kdtree.STACK_SIZE, goals.shape[1] + 1))
-    best_d2 = np.empty(k)
-    best_i = np.empty(k, dtype=np.int64)
-    for r in range(goals.shape[0]):
-        predict_one(q_store, tree, group, active, goals[r], k, distance_weighted, group_weights,
-                    stack_node, stack_bound, best_d2, best_i, out[r])
+    n = goals.shape[0]
+    best_d2 = np.empty((n, k))
+    best_i = np.empty((n, k), dtype=np.int64)
+    found = np.empty(n, dtype=np.int64)
+    kdtree.knn_many(tree, active, goals, k, best_d2, best_i, found)
+    weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
+                      np.arange(n), out)
 
 
 @njit(cache=True)

@@ -108,11 +108,11 @@ def filled(points, capacity=16):
 
 def tree_knn(model, query, k):
     """``kdtree.knn`` on the model's arrays: (indices, squared distances) nearest first."""
-    stack_node, stack_bound = kdtree.new_stack(model.coords_.shape[1])
-    best_d2, best_i = np.empty(k), np.empty(k, dtype=np.int64)
+    stack_node, stack_bound = kdtree.new_stack()
+    best_d2, best_i = np.empty((2, k)), np.empty((2, k), dtype=np.int64)
     found = kdtree.knn(model.tree_, model.active_, np.ascontiguousarray(query, dtype=float), k,
-                       stack_node, stack_bound, best_d2, best_i)
-    return best_i[:found].copy(), best_d2[:found].copy()
+                       stack_node, stack_bound, best_d2, best_i, 1)  # row 1 of 2: rows are honoured
+    return best_i[1, :found].copy(), best_d2[1, :found].copy()
 
 
 def squared_distances(points, query):
@@ -155,7 +155,7 @@ def assert_knn_matches_brute_force(model, points, active, queries, ks):
 def tree_within(model, query, radius):
     out = np.empty(model.n_stored, dtype=np.int64)
     count = kdtree.within(model.tree_, model.active_, np.ascontiguousarray(query, dtype=float),
-                          radius, np.empty(kdtree.STACK_SIZE, dtype=np.int64), out)
+                          radius, kdtree.new_stack()[0], out)
     return np.sort(out[:count])
 
 
