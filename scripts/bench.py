@@ -330,17 +330,46 @@ def step_sweep(arm_name, sizes, repeats, block, brute_sizes, budget, eval_points
     return out
 
 
-def query_by_goal_kind(explorer, model, repeats, n_goals=20_000, seed=5):
-    """us per prediction for box goals within 1 cm of a stored sample and for farther ones."""
+def _knn_each():
+    """A compiled loop of ``kdtree.knn``, one goal after another: the exploration's query path
+    (``model.predict`` interleaves goals with ``knn_many`` instead)."""
+    from numba import njit
+
+    from kt import kdtree
+
+    @njit(cache=False)
+    def knn_each(tree, active, goals, k, repeat):
+        stack_node, stack_box = np.empty((1, kdtree.STACK_SIZE), np.int64), np.empty((1, kdtree.STACK_SIZE))
+        best_d2, best_i = np.empty((1, k)), np.empty((1, k), np.int64)
+        total = 0
+        for _ in range(repeat):
+            for r in range(goals.shape[0]):
+                total += kdtree.knn(tree, active, goals[r], k, stack_node, stack_box, best_d2, best_i, 0)
+        return total
+
+    return knn_each
+
+
+def query_by_goal_kind(explorer, model, repeats, n_goals=20_000, seed=5, warm_goals=50):
+    """us per k-NN query (the exploration's ``kdtree.knn``) for box goals within 1 cm of a stored
+    sample and for farther ones: cold (every goal new, as in exploration) and warm (the same
+    ``warm_goals`` goals again and again, so their tree paths stay in cache). Warm against cold
+    splits a query's cost into work and waiting for memory."""
     from scipy.spatial import cKDTree
 
+    knn_each = _knn_each()
     goals = explorer.region.goals(np.random.default_rng(seed).random((n_goals, 3)))
     nearest, _ = cKDTree(model.coords_[:model.n_stored]).query(goals, k=1)
     out = {"n": model.n_stored}
     for kind, pick in (("near", nearest < 0.01), ("far", nearest >= 0.01)):
         chosen = np.ascontiguousarray(goals[pick])
-        model.predict(chosen[:10])
-        out[kind] = [timed(model.predict, chosen) / max(len(chosen), 1) * 1e6 for _ in range(repeats)]
+        few = np.ascontiguousarray(chosen[:warm_goals])
+        again = max(1, len(chosen) // max(len(few), 1))
+        knn_each(model.tree_, model.active_, few, model.k, 1)
+        out[kind] = [timed(knn_each, model.tree_, model.active_, chosen, model.k, 1)
+                     / max(len(chosen), 1) * 1e6 for _ in range(repeats)]
+        out[kind + "_warm"] = [timed(knn_each, model.tree_, model.active_, few, model.k, again)
+                               / max(again * len(few), 1) * 1e6 for _ in range(repeats)]
         out[kind + "_share"] = float(pick.mean())
     return out
 
@@ -629,6 +658,12 @@ def build_table(results, args) -> list[str]:
             f"({kinds['near_share']:.0%} of goals)", near, unit="us")
         add(f"query {arm}, n={kinds['n']:,}: box goals farther than 1 cm ({kinds['far_share']:.0%})",
             far, unit="us", ratio=f"{far['median'] / near['median']:.1f}x near")
+        if "near_warm" in kinds:
+            for kind, cold in (("near", near), ("far", far)):
+                warm = summary(kinds[kind + "_warm"])
+                add(f"query {arm}, n={kinds['n']:,}: {kind} goals warm (the same 50 again and again: "
+                    f"paths in cache)", warm, unit="us",
+                    ratio=f"cold {cold['median'] / warm['median']:.1f}x", goal_text="(work vs memory)")
     latency = results.get("latency")
     if latency:
         parts = [f"{fmt(np.median(v), 'ns')} at {mb:g} MB" for mb, v in latency.items()]
