@@ -142,14 +142,15 @@ def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weig
             lower, upper, lengths, rows, out):
     """For the test points ``rows``: the weighted mean command of the cached neighbourhood,
     executed; its distance to the test point into ``out``."""
-    commands = np.empty((points.shape[0], q_store.shape[1]))
+    commands = np.empty((rows.shape[0], q_store.shape[1]))
     weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
                       rows, commands)
     q = np.empty(q_store.shape[1])
     x = np.empty(2)
-    for r in rows:
+    for j in range(rows.shape[0]):
+        r = rows[j]
         for c in range(q.shape[0]):
-            q[c] = min(max(commands[r, c], lower[c]), upper[c])
+            q[c] = min(max(commands[j, c], lower[c]), upper[c])
         planar_forward_one(q, lengths, x)
         out[r] = np.sqrt((x[0] - points[r, 0]) ** 2 + (x[1] - points[r, 1]) ** 2)
 

@@ -27,15 +27,16 @@ WEIGHTS = ("distance", "uniform")
 @njit(cache=True)
 def weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
                       rows, out):
-    """For each row r of ``rows``: the weighted mean (d,) into ``out[r]`` of the commands of the
-    ``found[r]`` neighbours in row r of ``best_d2``/``best_i``, nearest first (a row without
-    neighbours is left as it is).
+    """For the j-th row r of ``rows``: the weighted mean (d,) into ``out[j]`` of the commands of
+    the ``found[r]`` neighbours in row r of ``best_d2``/``best_i``, nearest first (a row without
+    neighbours leaves ``out[j]`` as it is).
 
     One call for many rows: a call per row made the call, not the arithmetic, most of the cost.
     """
     d = q_store.shape[1]
     q = np.empty(d)
-    for r in rows:
+    for j_out in range(rows.shape[0]):
+        r = rows[j_out]
         if found[r] == 0:
             continue
         for c in range(d):
@@ -59,7 +60,7 @@ def weighted_commands(q_store, group, group_weights, best_d2, best_i, found, dis
                 for c in range(d):
                     q[c] += w * q_store[best_i[r, j], c]
         for c in range(d):
-            out[r, c] = q[c] / total
+            out[j_out, c] = q[c] / total
 
 
 @njit(cache=True)

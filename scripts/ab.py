@@ -9,7 +9,10 @@ the same process, their timings interleaved repeat by repeat, so a slow spell hi
 
 The other version is `git archive REF kt conf`, imported as the package `kt_ref` (its imports
 rewritten), compiled afresh. Both models must hold the same samples (the same science), or the
-comparison stops. Prints medians and the ratio REF / working tree; not a test, not a goal.
+comparison stops. Prints medians and the ratio REF / working tree; not a test, not a goal. Read
+the ratio: each block starts cold after the other version ran (its code and data out of the
+caches, the branch predictors trained on the other code), which both sides pay alike but which
+makes a short block's us per step larger than `make bench` reports.
 """
 
 from __future__ import annotations
