@@ -23,10 +23,11 @@ import re
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from bench import model_arrays, timed  # scripts/bench.py, beside this file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -63,9 +64,9 @@ def explorer(kt, arm_name: str, seed: int):
 
 
 def state(model, ex):
-    """Everything a block of steps changes, to put back before the next repeat."""
-    coords, bxy, bid, nodes, split, tree_state, _ = model.tree_
-    arrays = [coords, bxy, bid, nodes, split, tree_state, model.q_, model.group_, model.active_]
+    """Everything a block of steps changes, to put back before the next repeat: the model's
+    arrays (``bench.model_arrays``) and the explorer's random streams."""
+    arrays = model_arrays(model)
     streams = [(s, s._buffer, s._position) for s in (ex.goal_stream, ex.noise_stream)]
     return arrays, [a.copy() for a in arrays], streams, ex.n_own
 
@@ -77,12 +78,6 @@ def restore(saved, ex) -> None:
     for stream, buffer, position in streams:
         stream._buffer, stream._position = buffer, position
     ex.n_own = n_own
-
-
-def timed(fn, *args) -> float:
-    started = time.perf_counter()
-    fn(*args)
-    return time.perf_counter() - started
 
 
 def main(argv=None) -> int:

@@ -20,7 +20,8 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    row is cost(10^6) / cost(10^3).
    The same at 10^3 and 10^6 with ``explorer.goal_region=workspace`` (goals inside the reachable
    set, none of them far from every sample), and, at 10^6, the query cost for box goals within
-   1 cm of a sample and for farther ones.
+   1 cm of a sample and for farther ones, cold (every goal new) and warm (a few goals repeated,
+   their tree paths in cache).
 2. A plain numpy brute-force step (argpartition over every stored position, inverse-distance
    weights, noise, clip, forward kinematics, append into a preallocated array), on a copy of the
    same stored samples, at 10^3, 10^4 and 10^5: the ratio column is brute / kt.
@@ -360,7 +361,7 @@ def query_by_goal_kind(explorer, model, repeats, n_goals=20_000, seed=5, warm_go
     knn_each = _knn_each()
     goals = explorer.region.goals(np.random.default_rng(seed).random((n_goals, 3)))
     nearest, _ = cKDTree(model.coords_[:model.n_stored]).query(goals, k=1)
-    out = {"n": model.n_stored}
+    out = {"n": model.n_stored, "warm_goals": warm_goals}
     for kind, pick in (("near", nearest < 0.01), ("far", nearest >= 0.01)):
         chosen = np.ascontiguousarray(goals[pick])
         few = np.ascontiguousarray(chosen[:warm_goals])
@@ -661,8 +662,8 @@ def build_table(results, args) -> list[str]:
         if "near_warm" in kinds:
             for kind, cold in (("near", near), ("far", far)):
                 warm = summary(kinds[kind + "_warm"])
-                add(f"query {arm}, n={kinds['n']:,}: {kind} goals warm (the same 50 again and again: "
-                    f"paths in cache)", warm, unit="us",
+                add(f"query {arm}, n={kinds['n']:,}: {kind} goals warm (the same {kinds['warm_goals']} "
+                    f"again and again: paths in cache)", warm, unit="us",
                     ratio=f"cold {cold['median'] / warm['median']:.1f}x", goal_text="(work vs memory)")
     latency = results.get("latency")
     if latency:
