@@ -12,7 +12,10 @@ rewritten), compiled afresh. Both models must hold the same samples (the same sc
 comparison stops. Prints medians and the ratio REF / working tree; not a test, not a goal. Read
 the ratio: each block starts cold after the other version ran (its code and data out of the
 caches, the branch predictors trained on the other code), which both sides pay alike but which
-makes a short block's us per step larger than `make bench` reports.
+makes a short block's us per step larger than `make bench` reports. Which version goes first
+alternates between repeats. The noise floor: `python scripts/ab.py HEAD` with kt unchanged (the
+same code on both sides) gave ratios of 0.97-1.03 for 2000-step blocks at 10^5 and for the
+evaluation, and 0.99-1.14 for the 100-step blocks at 10^3, in four runs of 15 repeats.
 """
 
 from __future__ import annotations
@@ -107,8 +110,9 @@ def main(argv=None) -> int:
             for v, (arm, model, ex) in runs.items():
                 model.reserve(steps)
                 saved[v] = state(model, ex)
-            for _ in range(args.repeats):
-                for v, (arm, model, ex) in runs.items():
+            for repeat in range(args.repeats):
+                for v in order(runs, repeat):
+                    arm, model, ex = runs[v]
                     times[v].append(timed(ex.explore, steps) / steps * 1e6)
                     restore(saved[v], ex)
             report(f"{steps}-step block at n={n:,}, us per step (block time / steps)", times)
@@ -122,11 +126,18 @@ def main(argv=None) -> int:
                     print("the two versions' reaching errors differ: not the same science")
                     return 1
                 times = {v: [] for v in runs}
-                for _ in range(args.repeats):
-                    for v, e in evals.items():
-                        times[v].append(timed(*e) * 1e3)
+                for repeat in range(args.repeats):
+                    for v in order(evals, repeat):
+                        times[v].append(timed(*evals[v]) * 1e3)
                 report(f"fresh evaluation of 10^4 random reachable points at n={n:,}, ms", times)
     return 0
+
+
+def order(versions: dict, repeat: int) -> list:
+    """The versions in turn, the first one alternating between repeats (whichever runs second
+    finds the caches as the first left them)."""
+    names = list(versions)
+    return names if repeat % 2 == 0 else names[::-1]
 
 
 def report(label: str, times: dict) -> None:
