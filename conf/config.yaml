@@ -19,7 +19,7 @@ condition: null
 conditions: {}
 
 evaluation:
-  # Test points: one per 2 cm cell of the reachable task space (two-link target: ~1700 points).
+  # Test points: one per 2 cm cell of the reachable task space (two-link target: 2206 points, three-link: 7369).
   spacing: 0.02
   # Reached means within 1 cm (the paper's threshold).
   tolerance: 0.01
@@ -38,7 +38,8 @@ hydra:
         item_sep: ","
         exclude_keys: [experiment, hydra.launcher.n_jobs, hydra.sweep.dir, hydra.run.dir]
   run:
-    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}
+    # Not outputs/runs: make reproduce keeps its sweeps there and make plot reads all of it.
+    dir: outputs/single/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: outputs/sweeps/${experiment}
     subdir: ${hydra:job.override_dirname}

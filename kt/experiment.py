@@ -99,8 +99,8 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         domain_map = make_map(cfg.method, **params).fit(z_source, z_target)
-    for warning in caught:  # expected for small LPA clusters; kept in the job's log
-        log.debug("domain map fit: %s", warning.message)
+    for warning in caught:  # regularised or merged clusters, EM not converged: one line each
+        log.warning("domain map fit: %s", warning.message)
     q_s = source_data(pair, settings, q_t, rng)
     z_hat = domain_map.transform(np.hstack([q_s, source.forward(q_s)]))
     q_hat = target.clip(z_hat[:, :d])

@@ -214,3 +214,14 @@ def test_candidate_pass_marks_exactly_the_test_points_a_sample_reaches(seed):
     expected = (d2 <= skth[None, :]).any(axis=0)
     np.testing.assert_array_equal(out.astype(bool), expected)
     assert expected.sum() > 20 and (~expected).sum() > 20  # the case is not trivial either way
+
+
+def test_a_degenerate_map_fit_is_logged_as_a_warning(settings_for, caplog):
+    """METHOD.md: degenerate covariances are regularised with a clear warning; kt-run shows
+    the map's warnings in the job's log at WARNING level, one line each."""
+    with caplog.at_level("WARNING", logger="kt"):
+        quiet_run(settings_for("robot=three_link", "schedule=three_link", "schedule.duration=300",
+                               "schedule.eval_every=300", "schedule.transfer_at=300"))
+    fits = [r for r in caplog.records if r.getMessage().startswith("domain map fit:")]
+    assert fits and all(r.levelname == "WARNING" for r in fits)
+    assert any("degenerate" in r.getMessage() for r in fits)

@@ -9,6 +9,8 @@ source_data: correspondence
 c_min: 0.001
 # Smallest cluster a split may leave; null = D + 1 (D = d + m), the least for a full-rank PA.
 n_min: null
+# A cap on the clusters (METHOD.md has none): the three-link transfer at 900 s ends at or near it
+# (K = 49 on average, `python scripts/coverage.py`); raise it to let the splitting run on.
 max_components: 50
 # Restarts of the splitting initialisation; the best GMM likelihood is kept.
 n_restarts: 3
