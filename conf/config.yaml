@@ -37,6 +37,9 @@ hydra:
         kv_sep: "="
         item_sep: ","
         exclude_keys: [experiment, hydra.launcher.n_jobs, hydra.sweep.dir, hydra.run.dir]
+  # kt-run writes the job's record (.hydra/) itself, with its results (kt/cli.py _save_record):
+  # Hydra's write at the job's start would overwrite the record of results a refused job leaves.
+  output_subdir: null
   run:
     # Not outputs/runs: make reproduce keeps its sweeps there and make plot reads all of it.
     dir: outputs/single/${now:%Y-%m-%d_%H-%M-%S}

@@ -25,6 +25,9 @@ def _drop_stale_numba_cache() -> None:
     try:
         for stale in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
             stale.unlink(missing_ok=True)
+        # Python may not have made the folder (PYTHONDONTWRITEBYTECODE): without the stamp the
+        # next start would delete the kernels this one is about to compile.
+        cache.mkdir(exist_ok=True)
         stamp.write_text(digest)
     except OSError:
         pass  # a read-only install: numba then does not cache there either

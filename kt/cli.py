@@ -19,7 +19,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from kt.config import ConfigError, register_schemas, settings_from_config
-from kt.results import RESULTS_NAME, completed_config_hash, write_results
+from kt.results import RESULTS_NAME, _atomic_write_text, completed_config_hash, write_results
 
 log = logging.getLogger("kt")
 register_schemas()
@@ -94,6 +94,17 @@ def _interrupted_write_of(settings, results: Path) -> bool:
             and set(frame["label"]) == {settings.run_label} and set(frame["seed"]) == {settings.seed})
 
 
+def _damage(results: Path) -> str | None:
+    """Why kt's own results.csv is unusable (cut short, edited), or None if it reads whole."""
+    from kt.results import ResultsError, read_results
+
+    try:
+        read_results(results)
+    except ResultsError as error:
+        return str(error)
+    return None
+
+
 def _file_state(path: Path):
     """(size, mtime) of a file, None if absent: tells whether someone wrote it meanwhile."""
     try:
@@ -117,6 +128,23 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
         pass
 
 
+def _save_record(cfg: DictConfig, output_dir: Path) -> None:
+    """Hydra's record of the job (``.hydra/config.yaml``, ``hydra.yaml``, ``overrides.yaml``),
+    written with the results. conf/config.yaml turns off Hydra's own write of it at the job's
+    start (``hydra.output_subdir: null``): a job refused because its directory holds other
+    results, or stopped by a bad value, would otherwise overwrite the record of those results."""
+    from omegaconf import OmegaConf
+
+    if not HydraConfig.initialized():
+        return  # called as a function (tests, notebooks): there is no Hydra job to record
+    hydra_cfg = HydraConfig.get()
+    record = output_dir / ".hydra"
+    record.mkdir(parents=True, exist_ok=True)
+    for name, node in (("config.yaml", cfg), ("hydra.yaml", OmegaConf.create({"hydra": hydra_cfg})),
+                       ("overrides.yaml", hydra_cfg.overrides.task)):
+        _atomic_write_text(record / name, OmegaConf.to_yaml(node))
+
+
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     """Validate, run and write one job; return the results path (None if it was already done)."""
     from kt.experiment import run
@@ -131,10 +159,13 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     results = output_dir / RESULTS_NAME
     if results.exists():
         recorded = completed_config_hash(output_dir)
-        if recorded == config_hash:
+        damage = _damage(results) if recorded == config_hash else None
+        if recorded == config_hash and damage is None:
             log.info("already complete, skipped: %s", results)
             return None
-        if recorded is None and _interrupted_write_of(settings, results):
+        if damage is not None:
+            log.warning("%s; it holds this configuration's results, so running again", damage)
+        elif recorded is None and _interrupted_write_of(settings, results):
             log.warning("%s has no readable results.json (an interrupted write); running again", results)
         elif recorded is None:
             _fail(f"{results} was not written by kt-run for this configuration (it has no "
@@ -156,6 +187,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     if _file_state(results) != state_before:
         _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
               "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
+    _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3)})
     last = rows[-1]
@@ -181,11 +213,13 @@ def _check_overrides(args: list[str]) -> str | None:
     Hydra reports a wrong type (``transfer.threshold=abc``) or an unknown option
     (``robot=nope``) as a multi-line dump before any job runs. This checks the ``key=value``
     overrides against the schema and the packaged groups first; what it cannot judge (range
-    sweeps, ``+``/``~`` overrides, ``hydra.*``, extra config folders) is left to Hydra.
+    sweeps, ``~`` overrides, ``hydra.*``, extra config folders) is left to Hydra. A key the schema
+    does not have (``schedule.durations=500``, ``+transfer.treshold=0.01``) is refused here: Hydra
+    would print a traceback for the first and silently add the second, which kt never reads.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
-    from omegaconf.errors import ConfigKeyError, ValidationError
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
 
     from kt.config import Settings
     from kt.robots import config_options
@@ -200,7 +234,13 @@ def _check_overrides(args: list[str]) -> str | None:
     schema = OmegaConf.structured(Settings)
     for override in overrides:
         key = override.key_or_group
-        if override.package is not None or override.type.name != "CHANGE" or key.startswith("hydra"):
+        if override.package is not None or key.startswith("hydra") or override.type.name == "DEL":
+            continue
+        if key not in CONFIG_GROUPS:
+            unknown = _unknown_key(schema, key)
+            if unknown:
+                return unknown
+        if override.type.name != "CHANGE":
             continue
         if override.is_choice_sweep():
             values = list(override.sweep_iterator())
@@ -218,8 +258,28 @@ def _check_overrides(args: list[str]) -> str | None:
                 OmegaConf.update(schema.copy(), key, value, merge=True)
             except ValidationError as error:
                 return f"{key}={value!r} is not allowed: {str(error).splitlines()[0]}"
-            except ConfigKeyError:
-                continue  # not a schema key (conditions.*): Hydra decides
+            except (ConfigKeyError, ConfigAttributeError):
+                continue  # inside a free mapping (conditions.*): Hydra decides
+    return None
+
+
+def _unknown_key(schema, key: str) -> str | None:
+    """One sentence if the dotted ``key`` names no field of the schema; None if it does, or if it
+    lies inside a free mapping (``conditions.*``) or a list, which the schema does not fix."""
+    import dataclasses
+
+    from omegaconf import DictConfig, OmegaConf
+
+    node, path = schema, []
+    for part in key.split("."):
+        if "[" in part or not isinstance(node, DictConfig) \
+                or not dataclasses.is_dataclass(OmegaConf.get_type(node)):
+            return None
+        if part not in node:
+            where = ".".join(path) or "the top level"
+            return f"{key} is not a config key: {where} has {', '.join(str(k) for k in node.keys())}"
+        node = node[part]
+        path.append(part)
     return None
 
 
@@ -228,7 +288,12 @@ def run_main() -> None:
     message = _check_overrides(sys.argv[1:])
     if message:
         _fail(message)
-    _hydra_entry()
+    try:
+        _hydra_entry()
+    except KeyboardInterrupt:
+        # Results are written whole at a job's end, so an interrupted job left none.
+        print("kt-run: interrupted; jobs that had not finished wrote no results", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 def plot_main() -> None:

@@ -136,6 +136,7 @@ def read_results(path) -> pd.DataFrame:
         raise ResultsError(f"{path}: missing columns {missing}")
     if frame.empty:
         raise ResultsError(f"{path}: holds no rows")
+    _check_whole(path, len(frame))
     for column in NUMERIC_COLUMNS:
         converted = pd.to_numeric(frame[column], errors="coerce")
         if (converted.isna() & frame[column].notna()).any():
@@ -150,6 +151,26 @@ def read_results(path) -> pd.DataFrame:
         )
     frame["source_file"] = str(path)
     return frame
+
+
+def _check_whole(path: Path, n_rows: int) -> None:
+    """A file cut short (a copy or a disk that stopped mid-write) parses as a shorter table, its
+    last row padded with empty cells: refuse rows with fewer fields than the header, and a row
+    count other than the one ``results.json`` beside the file recorded when kt wrote it."""
+    with open(path, newline="") as handle:
+        lengths = [len(row) for row in csv.reader(handle) if row]
+    short = [i for i, length in enumerate(lengths[1:], start=2) if length != lengths[0]]
+    if short:
+        raise ResultsError(f"{path}: line {short[0]} has {lengths[short[0] - 1]} fields, the header "
+                           f"{lengths[0]} (truncated or edited file)")
+    try:
+        record = json.loads((path.parent / META_NAME).read_text())
+    except (OSError, ValueError):
+        return  # not written by kt-run, or its record is gone: nothing to compare with
+    expected = record.get("rows") if isinstance(record, dict) else None
+    if isinstance(expected, int) and expected != n_rows:
+        raise ResultsError(f"{path}: holds {n_rows} rows but {META_NAME} beside it records "
+                           f"{expected} (truncated or edited file)")
 
 
 def find_results(directories) -> list[Path]:

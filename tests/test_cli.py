@@ -73,6 +73,11 @@ BAD = [
     Bad(("condition=unknown",), "condition", "unknown", "valid conditions"),
     Bad(("experiment=fig3a", "condition=unknown"), "condition", "unknown", "valid conditions",
         ("scratch", "pa@60", "pa@240")),
+    # A misspelled key: Hydra printed a traceback for the first and added the second unread.
+    Bad(("schedule.durations=500",), "schedule.durations", "schedule.durations",
+        "not a config key", ("duration", "eval_every", "transfer_at")),
+    Bad(("+transfer.treshold=0.01",), "transfer.treshold", "transfer.treshold",
+        "not a config key", ("threshold",)),
 ]
 
 
@@ -224,7 +229,9 @@ def reruns(good_runs, tmp_path_factory):
     orphan = tmp_path_factory.mktemp("orphan")
     (orphan / "run").mkdir()
     (orphan / "run" / RESULTS_NAME).write_bytes(FOREIGN)
-    before = {p: p.read_bytes() for p in (seed0 / RESULTS_NAME, seed0 / META_NAME)}
+    # Every file but the job log, which later jobs append to: results and Hydra's record (.hydra).
+    before = {p: p.read_bytes() for p in seed0.rglob("*") if p.is_file() and p.suffix != ".log"}
+    assert seed0 / RESULTS_NAME in before and seed0 / ".hydra" / "overrides.yaml" in before
     names = ["same config", "other config", "orphan", "keeps nothing"]
     cases = [(seed0.parent, (*SMALL, "seed=0")), (seed0.parent, (*SMALL, "seed=1")),
              (orphan, SMALL), (tmp_path_factory.mktemp("thr"), (*SMALL, "transfer.threshold=1e-9"))]
@@ -294,6 +301,19 @@ def test_another_config_refuses_to_overwrite_the_results(reruns):
     assert len(lines) == 1 and lines[0].startswith("kt-run: error: "), lines
     assert str(seed0 / RESULTS_NAME) in lines[0] and "refusing to overwrite" in lines[0]
     assert {p: p.read_bytes() for p in before} == before
+
+
+def test_a_cut_short_results_file_of_the_same_config_is_run_again(tmp_path, compose):
+    from kt.cli import run_job
+
+    run_dir = tmp_path / "run"
+    assert run_job(compose(*SMALL), run_dir) is not None
+    whole = (run_dir / RESULTS_NAME).read_bytes()
+    for cut in (whole[:whole.rindex(b"\n", 0, len(whole) - 1) + 1], whole[:len(whole) - 20]):
+        (run_dir / RESULTS_NAME).write_bytes(cut)  # a row short; a row cut in the middle
+        assert run_job(compose(*SMALL), run_dir) is not None, "taken for complete"
+        assert (run_dir / RESULTS_NAME).read_bytes() == whole
+    assert run_job(compose(*SMALL), run_dir) is None  # whole again: skipped
 
 
 def test_results_of_unknown_origin_are_never_overwritten(reruns):

@@ -255,6 +255,22 @@ def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
     assert "(n=7)" in claims(frame)["b"].measured
 
 
+def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
+    from kt.results import COLUMNS, ResultsError, read_results, write_results
+
+    rows = [{c: None for c in COLUMNS} | {"label": "scratch", "seed": 0, "time": float(t),
+                                          "reaching_rate": 0.5, "mean_error": 0.1} for t in range(3)]
+    path = write_results(tmp_path, rows, config_hash="test")
+    assert len(read_results(path)) == 3
+    whole = path.read_text()
+    path.write_text(whole[:whole.rindex("\n", 0, len(whole) - 1) + 1])  # its last row gone
+    with pytest.raises(ResultsError, match=r"holds 2 rows but results.json beside it records 3"):
+        read_results(path)
+    path.write_text(whole[:len(whole) - 8])  # the last row cut in the middle
+    with pytest.raises(ResultsError, match=r"line 4 has \d+ fields, the header \d+"):
+        read_results(path)
+
+
 def test_no_usable_file_exits_2(tmp_path, capsys):
     bad = tmp_path / "runs" / "results.csv"
     bad.parent.mkdir()
