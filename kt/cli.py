@@ -16,6 +16,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import CompactHydraException
 from omegaconf import DictConfig
 
 from kt.config import ConfigError, register_schemas, settings_from_config
@@ -49,6 +50,19 @@ class OutputExists(RuntimeError):
     """The job directory holds results of a different configuration."""
 
 
+# The errors a sweep job raises: Hydra prints a CompactHydraException as its message alone.
+# Classes of the module, not made on the fly: joblib pickles a worker's error by its name.
+class SweepConfigError(ConfigError, CompactHydraException):
+    """A bad value, in a sweep job."""
+
+
+class SweepOutputExists(OutputExists, CompactHydraException):
+    """A job directory holding other results, in a sweep job."""
+
+
+_IN_SWEEP = {ConfigError: SweepConfigError, OutputExists: SweepOutputExists}
+
+
 def _in_sweep() -> bool:
     return HydraConfig.initialized() and HydraConfig.get().mode.name == "MULTIRUN"
 
@@ -60,9 +74,13 @@ def _in_worker() -> bool:
 
 def _fail(message: str, code: int = 2, error: type = ConfigError):
     # In a sweep, raise: Hydra marks this job failed, runs the others and exits non-zero at the
-    # end (a SystemExit would stop the whole sweep at this job).
-    if os.environ.get("HYDRA_FULL_ERROR") == "1" or _in_sweep():
+    # end (a SystemExit would stop the whole sweep at this job). As a CompactHydraException the
+    # error is printed as its one line, after Hydra's "Error executing job with overrides" line,
+    # instead of as a traceback.
+    if os.environ.get("HYDRA_FULL_ERROR") == "1":
         raise error(message)
+    if _in_sweep():
+        raise _IN_SWEEP[error](f"kt-run: error: {message}")
     print(f"kt-run: error: {message}", file=sys.stderr)
     raise SystemExit(code)
 

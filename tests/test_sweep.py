@@ -166,9 +166,21 @@ def test_job_dir_with_results_of_another_config_is_refused(tmp_path, reference):
     assert done.returncode != 0
     assert re.search(r"seed=1/results\.csv already holds results of a different configuration; "
                      r"refusing to overwrite them", done.output), done.output[-3000:]
+    assert "Traceback" not in done.output, done.output[-3000:]
     assert ((job_dir(sweep, 1) / "results.csv").read_bytes(), stamps(sweep, [1])) == before
     # the refusal fails that job only: the rest of the sweep still ran
     assert (job_dir(sweep, 2) / "results.csv").read_bytes() == reference[2]
+
+
+def test_a_bad_value_fails_its_job_with_one_line_and_the_others_run(tmp_path):
+    sweep = tmp_path / "sweep"
+    done = kt(tmp_path, sweep, "seed=0", "explorer.noise=0.05,-1", check=False)
+    assert done.returncode != 0
+    assert "Traceback" not in done.output, done.output[-3000:]
+    errors = [line for line in done.output.splitlines() if line.startswith("kt-run: error: ")]
+    assert len(errors) == 1 and re.match(r"kt-run: error: explorer\.noise=-1(\.0)? is not allowed",
+                                         errors[0]), done.output[-3000:]
+    assert len(list(sweep.glob("*/results.csv"))) == 1
 
 
 def test_joblib_matches_basic_and_draws_no_bars_in_workers(tmp_path, reference):
