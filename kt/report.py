@@ -114,6 +114,17 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             f"{int(repeated.sum())} evaluation row(s) appear in more than one results file "
             f"({', '.join(labels)}); kept the rows of the last file in path order"
         )
+        # The same run found twice gives equal rows; unequal ones are different runs (another
+        # config under the same label, or other code): name the files, the report mixes them.
+        copies = frame[frame.duplicated(_KEY, keep=False)]
+        differing = copies.groupby(_KEY)[["reaching_rate", "mean_error"]].nunique(dropna=False).max(axis=1) > 1
+        if differing.any():
+            keys = differing[differing].index
+            files = sorted(set(copies.set_index(_KEY).loc[keys, "source_file"]))
+            notes.append(
+                f"{int(differing.sum())} of them differ between the files, so they are not the "
+                f"same run (another configuration under the same label?): {', '.join(files)}"
+            )
         frame = frame[~repeated]
     return frame.sort_values(_KEY).reset_index(drop=True), notes
 

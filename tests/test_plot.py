@@ -144,6 +144,18 @@ def test_the_same_run_found_twice_counts_once(fig3_runs):
     assert report.paired_difference(prepared, "fig3b", "lpa@180", 180.0).n == 10
 
 
+def test_different_runs_under_one_label_are_named(fig3_runs):
+    frame = load_all([fig3_runs])
+    other = frame.assign(source_file=frame["source_file"] + ".other",
+                         reaching_rate=frame["reaching_rate"].where(frame["seed"] != 3, 1.0))
+    prepared, notes = report.prepare(pd.concat([frame, other], ignore_index=True))
+    assert len(prepared) == len(frame) and len(notes) == 2, notes
+    changed = frame[(frame["seed"] == 3) & (frame["reaching_rate"] != 1.0)]
+    assert notes[1].startswith(f"{len(changed)} of them differ between the files")
+    assert all(f in notes[1] for f in set(changed["source_file"]))
+    assert ".other" in notes[1]
+
+
 def test_claims_not_reproduced_when_the_lift_is_too_small(tmp_path):
     write_fig3(tmp_path, lpa_lift_180=0.1, lpa_final_180=-0.1)
     checked = claims(load_all([tmp_path]))
