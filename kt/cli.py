@@ -140,10 +140,11 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
     if log_file.is_file():
         log_file.unlink()
-    try:
-        output_dir.rmdir()  # only if nothing else is there
-    except OSError:
-        pass
+    for folder in (output_dir, *_MADE_FOR_RUN):  # only while nothing else is there
+        try:
+            folder.rmdir()
+        except OSError:
+            break
 
 
 def _save_record(cfg: DictConfig, output_dir: Path) -> None:
@@ -301,9 +302,40 @@ def _unknown_key(schema, key: str) -> str | None:
     return None
 
 
+_MADE_FOR_RUN: list[Path] = []  # the run directory's parents that did not exist before kt-run
+
+
+def _check_output_dir(args: list[str]) -> str | None:
+    """One sentence if the run or sweep directory cannot be made (a file in its path, no write
+    permission); Hydra would fail on it with a traceback."""
+    chosen = {"hydra.run.dir": None, "hydra.sweep.dir": None}
+    for arg in args:
+        key, _, value = arg.lstrip("+").partition("=")
+        if key in chosen and value and "$" not in value:
+            chosen[key] = value
+    for key, value in chosen.items():
+        if value is None:
+            continue
+        path = Path(value)
+        made = [p for p in (path, *path.parents) if not p.exists()]  # to take away again
+        if key == "hydra.run.dir":
+            _MADE_FOR_RUN[:] = [p.absolute() for p in made[1:]]
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            return f"{key}={value!r} is not allowed: {error.strerror} ({error.filename})"
+        finally:
+            for folder in made:
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
+    return None
+
+
 def run_main() -> None:
     """``kt-run``."""
-    message = _check_overrides(sys.argv[1:])
+    message = _check_overrides(sys.argv[1:]) or _check_output_dir(sys.argv[1:])
     if message:
         _fail(message)
     try:

@@ -363,10 +363,12 @@ def _say(message: str) -> None:
 def _load(dirs) -> tuple[object, list[str]]:
     """Rows of every usable file and the messages naming the unusable ones."""
     present = [d for d in dirs if Path(d).exists()]
-    for missing in sorted(set(dirs) - set(present)):
-        _say(f"warning: {missing}: no such directory")
     if not present:
         raise ResultsError(f"none of the directories {', '.join(map(str, dirs))} exists")
+    missing = sorted(set(dirs) - set(present))
+    if missing:  # a mistyped directory would silently drop its runs from the figures
+        raise ResultsError(f"no such directory: {', '.join(map(str, missing))} (the others given "
+                           f"exist: {', '.join(map(str, present))})")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -416,6 +418,9 @@ def main(argv=None) -> int:
         _atomic_write(out / "report.md", lambda tmp: Path(tmp).write_text(text + "\n"), inputs)
     except _Refused as error:
         _say(f"error: {error}")
+        return 2
+    except OSError as error:  # a folder named report.md, a read-only --out
+        _say(f"error: cannot write {out / 'report.md'}: {error.strerror or error}")
         return 2
     print(f"kt-plot: read {frame['source_file'].nunique()} results file(s), skipped "
           f"{len(skipped)}; wrote {len(written)} figure file(s) to {out / 'figures'} and "

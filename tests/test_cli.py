@@ -356,3 +356,16 @@ def test_a_run_that_finishes_meanwhile_is_not_overwritten(tmp_path, compose, mon
 def test_write_results_is_atomic_and_leaves_no_temporary_files(tmp_path):
     write_results(tmp_path, [], config_hash="x")
     assert sorted(p.name for p in tmp_path.iterdir()) == [RESULTS_NAME, META_NAME]
+
+
+def test_a_run_dir_that_cannot_be_made_fails_in_one_line(kt_run, tmp_path):
+    from kt import cli
+
+    (tmp_path / "afile").write_text("")
+    result = kt_run(tmp_path, f"hydra.run.dir={tmp_path / 'afile' / 'run'}")
+    lines = output_lines(result)
+    assert result.returncode == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("kt-run: error: hydra.run.dir=") and "Not a directory" in lines[0]
+    # the check makes and removes the folders it needs: nothing is left of a directory it made
+    assert cli._check_output_dir([f"hydra.sweep.dir={tmp_path / 'new' / 'deep'}"]) is None
+    assert not (tmp_path / "new").exists()

@@ -345,3 +345,18 @@ def test_same_science_script_tells_identical_from_changed_and_missing_results(tm
     (tmp_path / "new" / "runs" / "fig3b" / "a" / "results.csv").unlink()
     code, out = run()
     assert code == 1 and "missing:" in out and "0 of 2" in out
+
+
+def test_a_mistyped_directory_is_an_error_not_a_silent_gap(fig3_runs, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert plot.main([str(fig3_runs), str(tmp_path / "nonexist"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "error: no such directory: " in err and "nonexist" in err, err
+    assert not out.exists()
+
+
+def test_a_report_that_cannot_be_written_is_one_line(fig3_runs, tmp_path, capsys):
+    (tmp_path / "out" / "report.md").mkdir(parents=True)
+    assert plot.main([str(fig3_runs), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "report.md" in err, err
