@@ -333,11 +333,23 @@ def _check_output_dir(args: list[str]) -> str | None:
     return None
 
 
+def _note_single_preset(args: list[str]) -> None:
+    """A preset's sweep needs -m: without it and without a condition, say what runs instead."""
+    if any(a in ("-m", "--multirun") for a in args) or any(a.startswith("condition=") for a in args):
+        return
+    preset = next((a.split("=", 1)[1] for a in args if a.startswith("experiment=")), "null")
+    if preset not in ("", "null"):
+        print(f"kt-run: note: experiment={preset} carries a sweep of conditions and seeds; without "
+              "-m this is one job of the groups as composed (add -m to run the sweep, or "
+              "condition=NAME for one of its conditions)", file=sys.stderr)
+
+
 def run_main() -> None:
     """``kt-run``."""
     message = _check_overrides(sys.argv[1:]) or _check_output_dir(sys.argv[1:])
     if message:
         _fail(message)
+    _note_single_preset(sys.argv[1:])
     try:
         _hydra_entry()
     except KeyboardInterrupt:
