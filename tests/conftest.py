@@ -17,6 +17,13 @@ import warnings
 from pathlib import Path
 
 import pytest
+from hypothesis import settings as hypothesis_settings
+
+# The property tests draw the same examples on every run (a seed of their own, from each test's
+# source): a failure in CI fails again on any machine. HYPOTHESIS_PROFILE=explore draws anew.
+hypothesis_settings.register_profile("kt", derandomize=True)
+hypothesis_settings.register_profile("explore", derandomize=False)
+hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "kt"))
 
 SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
 

@@ -321,6 +321,9 @@ def test_results_of_unknown_origin_are_never_overwritten(reruns):
     kept = [p for p in run_dirs["orphan"].rglob("*") if p.is_file() and p.read_bytes() == FOREIGN]
     assert kept, (f"the foreign results.csv is gone (exit {results['orphan'].returncode}): "
                   f"{results['orphan'].stderr}")
+    lines = output_lines(results["orphan"])
+    assert results["orphan"].returncode == 2 and len(lines) == 1, lines
+    assert "was not written by kt-run" in lines[0] and "refusing to overwrite" in lines[0]
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -353,9 +356,21 @@ def test_a_run_that_finishes_meanwhile_is_not_overwritten(tmp_path, compose, mon
     assert seeds == {written[0].split("=")[1]}
 
 
-def test_write_results_is_atomic_and_leaves_no_temporary_files(tmp_path):
+def test_write_results_is_atomic_and_leaves_no_temporary_files(tmp_path, monkeypatch):
+    import kt.results
+
     write_results(tmp_path, [], config_hash="x")
     assert sorted(p.name for p in tmp_path.iterdir()) == [RESULTS_NAME, META_NAME]
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+
+    def fail(*_):
+        raise OSError(28, "No space left on device")
+
+    # a write that fails before its rename: the old results stay whole, no temporary file is left
+    monkeypatch.setattr(kt.results.os, "replace", fail)
+    with pytest.raises(OSError):
+        write_results(tmp_path, [], config_hash="y")
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
 
 
 def test_a_run_dir_that_cannot_be_made_fails_in_one_line(kt_run, tmp_path):

@@ -225,3 +225,84 @@ def test_a_degenerate_map_fit_is_logged_as_a_warning(settings_for, caplog):
     fits = [r for r in caplog.records if r.getMessage().startswith("domain map fit:")]
     assert fits and all(r.levelname == "WARNING" for r in fits)
     assert any("degenerate" in r.getMessage() for r in fits)
+
+
+# ----------------------------------------------------------------------------- known answers
+def test_reaching_rate_counts_errors_within_the_tolerance():
+    from kt.evaluate import reaching_rate
+
+    assert reaching_rate(np.array([0.0, 0.005, 0.01, 0.0101, 0.02, 0.5]), 0.01) == 0.5
+
+
+def test_the_first_evaluation_executes_the_home_posture(settings_for):
+    """At t = 0 the model is empty: every test point gets the centre of the joint ranges."""
+    from kt.evaluate import evaluation_points
+
+    settings = settings_for(*SMALL, "transfer=none")
+    first = run(settings)[0]
+    arm = settings.robot.pair().target
+    points = evaluation_points(arm, settings.evaluation.spacing)
+    home = arm.limits_array.mean(axis=1, keepdims=True).T
+    errors = np.linalg.norm(arm.forward(home) - points, axis=1)
+    assert first["mean_error"] == pytest.approx(errors.mean(), rel=1e-12)
+    assert first["reaching_rate"] == pytest.approx(np.mean(errors <= settings.evaluation.tolerance))
+
+
+def test_a_stream_gives_the_same_rows_however_its_draws_are_cut():
+    from kt.explore import Stream
+
+    whole = Stream(np.random.default_rng(3), 2, block=4).take(11)
+    cut = Stream(np.random.default_rng(3), 2, block=4)
+    parts = np.vstack([cut.take(3), cut.take(5), cut.take(0), cut.take(3)])
+    np.testing.assert_array_equal(parts, whole)
+    # the generator's numbers in order, blocks of 4 rows or not
+    np.testing.assert_array_equal(whole, np.random.default_rng(3).random((12, 2))[:11])
+
+
+def test_the_transfer_happens_at_its_own_time_not_at_the_next_evaluation(settings_for):
+    """By 60 s a transfer at 45 s has a map from 45 correspondences and 15 s of exploring with
+    the transferred data; a transfer at 60 s has neither."""
+    schedule = ("schedule.duration=90", "schedule.eval_every=30")
+    at45 = quiet_run(settings_for(*schedule, "schedule.transfer_at=45"))
+    at60 = quiet_run(settings_for(*schedule, "schedule.transfer_at=60"))
+    assert at45[2]["n_transferred"] == at60[2]["n_transferred"] > 0  # n_source: duration x rate
+    assert at45[2]["transfer_accuracy"] != at60[2]["transfer_accuracy"]
+    assert at45[2]["mean_error"] != at60[2]["mean_error"]
+
+
+def test_goal_babbling_learns_the_two_link_arm_from_scratch(settings_for):
+    """README (Choices): two-link scratch reaches 0.497 at 1000 s over 10 seeds (METHOD.md's
+    calibration: 0.48). One seed here; commands that ignored the model would stay near 0."""
+    rows = run(settings_for("transfer=none", "schedule.duration=1000", "schedule.eval_every=250"))
+    rates = [r["reaching_rate"] for r in rows]
+    assert rates == sorted(rates), rates
+    assert rates[0] < 0.05 and 0.44 <= rates[-1] <= 0.56, rates
+
+
+def test_the_remedies_for_inaccurate_transferred_data_act(settings_for):
+    """Issue 7's options, each against the plain LPA transfer of the same seed and schedule."""
+    schedule = ("schedule.duration=120", "schedule.eval_every=30", "schedule.transfer_at=30")
+    plain = quiet_run(settings_for(*schedule))
+    counts = [r["n_transferred"] for r in plain]
+    assert counts[0] == 0 and len(set(counts[1:])) == 1 and counts[1] > 0
+    # own commands retire the transferred samples near them: fewer stay active as exploration goes
+    forget = [r["n_transferred"] for r in quiet_run(settings_for(*schedule, "transfer.forget_radius=0.05"))]
+    assert forget[1] <= counts[1] and forget[1:] == sorted(forget[1:], reverse=True)
+    assert forget[-1] < forget[1]
+    # a light weight keeps the samples and changes predictions where own and transferred mix
+    light = quiet_run(settings_for(*schedule, "transfer.weight=0.01"))
+    assert [r["n_transferred"] for r in light] == counts
+    assert light[1]["mean_error"] != plain[1]["mean_error"]
+    # a decaying weight starts at the full weight: equal at the transfer, different later
+    decay = quiet_run(settings_for(*schedule, "transfer.weight_decay=10"))
+    assert decay[1]["mean_error"] == plain[1]["mean_error"]
+    assert decay[-1]["mean_error"] != plain[-1]["mean_error"]
+    # the density filter keeps part of the mapped data
+    dense = quiet_run(settings_for(*schedule, "transfer.filter=density"))
+    assert 0.0 < dense[1]["reuse_fraction"] < 1.0 and dense[1]["n_transferred"] < counts[1]
+    # a parametric model takes over prediction after the transfer
+    mlp = quiet_run(settings_for(*schedule, "transfer.inverse_model=mlp", "transfer.mlp_epochs=1"))
+    assert_no_nan(mlp)
+    before = [{k: v for k, v in r.items() if k != "label"} for r in (mlp[0], plain[0])]
+    assert mlp[0]["label"].endswith(" mlp") and before[0] == before[1]
+    assert mlp[-1]["mean_error"] != plain[-1]["mean_error"]

@@ -360,3 +360,11 @@ def test_a_report_that_cannot_be_written_is_one_line(fig3_runs, tmp_path, capsys
     assert plot.main([str(fig3_runs), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "report.md" in err, err
+
+
+def test_rate_at_gives_the_mean_and_the_sample_standard_deviation():
+    frame = pd.DataFrame({"experiment": "fig3b", "robot": "two_link", "label": "scratch",
+                          "seed": [0, 1, 2], "time": 60.0, "reaching_rate": [0.1, 0.2, 0.3]})
+    mean, sd, n, when = report.rate_at(frame, "fig3b", "scratch", 90.0)
+    assert (n, when) == (3, 60.0)
+    assert mean == pytest.approx(0.2) and sd == pytest.approx(0.1)  # ddof=1: sqrt(0.02 / 2)

@@ -297,3 +297,11 @@ def test_make_map_builds_the_named_map():
     assert isinstance(lpa, LocalProcrustesAnalysis) and lpa.n_min == 12
     with pytest.raises(ValueError, match="'pa', 'lpa'"):
         make_map("cca")
+
+
+def test_lpa_blends_its_local_maps_by_the_responsibilities(two_link):
+    _, _, z_new, lpa = two_link
+    gamma = lpa.responsibilities(z_new)
+    assert (gamma.max(axis=1) < 0.9).sum() > 10  # points between clusters, where the blend matters
+    expected = sum(gamma[:, [k]] * (z_new @ M.T + b) for k, (M, b) in enumerate(lpa.maps_))
+    np.testing.assert_allclose(lpa.transform(z_new), expected, atol=1e-10)
