@@ -19,6 +19,7 @@ from numba import njit
 from kt import kdtree
 from kt.models import NearestNeighbourInverse, weighted_commands
 from kt.robots import PlanarArm, planar_forward_one
+from kt.threads import split_rows
 
 
 @lru_cache(maxsize=16)
@@ -137,7 +138,7 @@ def _merge_new(coords, active, start, end, points, best_d2, best_i, found, rows,
                     found[r] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _errors(q_store, group, group_weights, best_d2, best_i, found, distance_weighted, points,
             lower, upper, lengths, rows, out):
     """For the test points ``rows``: the weighted mean command of the cached neighbourhood,
@@ -203,8 +204,8 @@ class Evaluator:
                  or _retired_neighbour(self.best_i, self.found, model.active_))
         changed = np.zeros(self.points.shape[0], dtype=np.bool_)
         if fresh:
-            kdtree.knn_many(model.tree_, model.active_, self.points, self.best_d2.shape[1],
-                            self.best_d2, self.best_i, self.found)
+            kdtree.knn_many_threaded(model.tree_, model.active_, self.points,
+                                     self.best_d2.shape[1], self.best_d2, self.best_i, self.found)
         else:
             if self.order is None:
                 self._by_x()
@@ -224,7 +225,9 @@ class Evaluator:
         else:
             rows = np.flatnonzero(changed)
         self.weights_seen = weights.copy()
-        _errors(model.q_, model.group_, weights, self.best_d2, self.best_i, self.found,
-                model.weights == "distance", self.points, self.lower, self.upper,
-                self.arm.lengths_array, rows, self.out)
+        lengths, distance_weighted = self.arm.lengths_array, model.weights == "distance"
+        split_rows(lambda start, stop: _errors(
+            model.q_, model.group_, weights, self.best_d2, self.best_i, self.found,
+            distance_weighted, self.points, self.lower, self.upper, lengths, rows[start:stop],
+            self.out), rows.shape[0])
         return self.out.copy()

@@ -52,6 +52,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from kt.threads import split_rows
+
 # Points a leaf holds before it splits, and slots per block. Larger leaves mean fewer levels to
 # walk; on the bench's step sweep 24 to 48 time alike at 10^6 samples and 12 is slower.
 LEAF_SIZE = 32
@@ -498,8 +500,24 @@ LANES = 4  # queries whose first descents knn_many interleaves
 
 @njit(cache=True)
 def knn_many(tree, active, queries, k, best_d2, best_i, found):
-    """``knn`` for every row of ``queries`` (independent: the tree does not change between them),
-    into the rows of ``best_d2``, ``best_i`` and ``found``, with the same answers.
+    """``knn`` for every row of ``queries`` into the rows of ``best_d2``, ``best_i``, ``found``
+    (``knn_rows`` on all of them)."""
+    knn_rows(tree, active, queries, k, best_d2, best_i, found, 0, queries.shape[0])
+
+
+def knn_many_threaded(tree, active, queries, k, best_d2, best_i, found, threads=None):
+    """``knn_many`` with the rows split over threads (``kt.threads.split_rows``): ``knn_rows``
+    releases the GIL, the tree is only read and each thread writes its own rows, so the
+    answers are the same."""
+    split_rows(lambda start, stop: knn_rows(tree, active, queries, k, best_d2, best_i, found,
+                                            start, stop), queries.shape[0], threads)
+
+
+@njit(cache=True, nogil=True)
+def knn_rows(tree, active, queries, k, best_d2, best_i, found, start, stop):
+    """``knn`` for the rows ``start..stop-1`` of ``queries`` (independent: the tree does not
+    change between them), into the same rows of ``best_d2``, ``best_i`` and ``found``, with the
+    same answers. Runs without the GIL (``knn_many_threaded``).
 
     The first descents of ``LANES`` queries advance together, a level of each in turn: each
     level waits on the loads and the bound arithmetic of the one before, and the descents of
@@ -513,8 +531,8 @@ def knn_many(tree, active, queries, k, best_d2, best_i, found):
     slack = np.zeros(LANES)
     xs = np.zeros(LANES)
     ys = np.zeros(LANES)
-    for first in range(0, queries.shape[0], LANES):
-        lanes = min(LANES, queries.shape[0] - first)
+    for first in range(start, stop, LANES):
+        lanes = min(LANES, stop - first)
         for w in range(lanes):
             slack[w] = _slack(split, queries[first + w], dim)
             xs[w], ys[w] = _plane(queries[first + w], dim)

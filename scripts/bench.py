@@ -250,7 +250,7 @@ def brute_force_eval(arm, q_stored, x_stored, points, k=3):
 def ckdtree_eval(arm, q_stored, x_stored, points, k=3):
     from scipy.spatial import cKDTree
 
-    dist, nearest = cKDTree(x_stored).query(points, k=k)
+    dist, nearest = cKDTree(x_stored).query(points, k=k, workers=-1)  # kt's evaluation threads too
     _weighted_errors(arm, q_stored, dist ** 2, nearest, points)
 
 
@@ -408,19 +408,26 @@ def eval_measure(arm, model, n_points, repeats, rng, brute_points=500):
     """reaching_errors on n_points test points (and on as many random reachable points, in random
     order: no locality between consecutive queries), with the two references on the test points."""
     from kt.evaluate import reaching_errors
+    from kt.threads import cpus
 
     points, spacing = test_points(arm, n_points)
     scattered = arm.forward(arm.sample_joints(n_points, rng))
     reaching_errors(arm, model, points[:10])
     kt_ms = [timed(reaching_errors, arm, model, points) * 1e3 for _ in range(repeats)]
     scattered_ms = [timed(reaching_errors, arm, model, scattered) * 1e3 for _ in range(repeats)]
+    os.environ["KT_THREADS"] = "1"  # the same evaluation on one thread (kt.threads)
+    try:
+        one_thread_ms = [timed(reaching_errors, arm, model, points) * 1e3 for _ in range(repeats)]
+    finally:
+        del os.environ["KT_THREADS"]
     q_stored, x_stored, _ = model.samples()
     subset = points[:: max(1, n_points // brute_points)][:brute_points]
     scale = n_points / len(subset)
     brute_ms = [timed(brute_force_eval, arm, q_stored, x_stored, subset) * 1e3 * scale
                 for _ in range(max(1, min(3, repeats - 2)))]
     ckd_ms = [timed(ckdtree_eval, arm, q_stored, x_stored, points) * 1e3 for _ in range(repeats)]
-    return {"kt_ms": kt_ms, "scattered_ms": scattered_ms, "brute_ms": brute_ms,
+    return {"kt_ms": kt_ms, "scattered_ms": scattered_ms, "one_thread_ms": one_thread_ms,
+            "threads": cpus(), "brute_ms": brute_ms,
             "brute_subset": len(subset), "ckdtree_ms": ckd_ms, "n_model": model.n_stored,
             "n_points": n_points, "spacing": spacing}
 
@@ -640,9 +647,13 @@ def build_table(results, args) -> list[str]:
         add(f"{label} vs numpy brute (timed on {ev['brute_subset']} points, scaled)", s, unit="ms",
             ref=fmt(b["median"], "ms"), ratio=f"{b['median'] / s['median']:.0f}x", goal_text="≤ 10 ms",
             verdict_text=verdict(s["median"], GOALS["eval_ms"]))
-        add(f"{label} vs cKDTree built fresh + query", s, unit="ms", ref=fmt(c["median"], "ms"),
+        add(f"{label} vs cKDTree built fresh + query (on all CPUs)", s, unit="ms", ref=fmt(c["median"], "ms"),
             ratio=f"{c['median'] / s['median']:.1f}x", goal_text="≤ 10 ms",
             verdict_text=verdict(s["median"], GOALS["eval_ms"]))
+        if "one_thread_ms" in ev:
+            one = summary(ev["one_thread_ms"])
+            add(f"{label}, one thread (KT_THREADS=1; the row above: {ev['threads']} threads)", one,
+                unit="ms", ratio=f"{one['median'] / s['median']:.2f}x slower", goal_text="(context)")
         add(f"eval {arm}: {ev['n_points']:,} random reachable points, random order (no locality)",
             summary(ev["scattered_ms"]), unit="ms", goal_text="(stress case)")
         inc = sweep.get("incremental")

@@ -262,3 +262,51 @@ def test_a_very_far_finite_goal_still_gets_a_command():
     prediction = model.predict([[1e200, 0.0]])
     assert np.all(np.isfinite(prediction))
     assert np.all((prediction >= [0.1, 0.2]) & (prediction <= [0.3, 0.4]))
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_knn_many_threaded_equals_knn_many(threads):
+    """Rows split over threads (uneven ranges with 3), retired points included: the same answers."""
+    rng = np.random.default_rng(21)
+    model = filled(rng.normal(size=(3000, 2)))
+    model.active_[rng.choice(3000, 300, replace=False)] = 0
+    queries = rng.normal(size=(5000, 2)) * 1.5  # at least kt.threads.MIN_ROWS: really split
+    k = 4
+    one = [np.empty((len(queries), k)), np.empty((len(queries), k), dtype=np.int64),
+           np.empty(len(queries), dtype=np.int64)]
+    split = [np.full_like(a, -7) for a in one]
+    kdtree.knn_many(model.tree_, model.active_, queries, k, *one)
+    kdtree.knn_many_threaded(model.tree_, model.active_, queries, k, *split, threads=threads)
+    for a, b in zip(one, split):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_split_rows_covers_every_row_once_and_raises_a_helpers_error():
+    from kt.threads import split_rows
+
+    seen = np.zeros(10_000, dtype=np.int64)
+
+    def mark(start, stop):
+        seen[start:stop] += 1
+
+    split_rows(mark, len(seen), threads=3)
+    assert np.all(seen == 1)
+
+    def fail_late(start, stop):
+        if stop == len(seen):
+            raise ValueError("the last range")
+
+    with pytest.raises(ValueError, match="the last range"):
+        split_rows(fail_late, len(seen), threads=3)
+
+
+def test_kt_threads_sets_the_thread_count(monkeypatch):
+    from kt.threads import cpus
+
+    monkeypatch.setenv("KT_THREADS", "1")
+    assert cpus() == 1
+    monkeypatch.setenv("KT_THREADS", "many")
+    with pytest.raises(ValueError, match="KT_THREADS='many' is not allowed"):
+        cpus()
+    monkeypatch.delenv("KT_THREADS")
+    assert 1 <= cpus() <= 8
