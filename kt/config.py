@@ -24,6 +24,10 @@ FILTERS = ("none", "density")
 INVERSE_MODELS = ("knn", "mlp")
 
 
+MAX_EVALUATIONS = 1_000_000  # rows of one results.csv
+MAX_SAMPLES = 100_000_000  # samples one run may store: about 8 GB of model arrays
+
+
 class ConfigError(ValueError):
     """A configuration value outside what kt allows."""
 
@@ -175,6 +179,10 @@ class ScheduleConfig:
     def validate(self, transfer: TransferConfig) -> None:
         _positive("schedule.duration", self.duration)
         _positive("schedule.eval_every", self.eval_every)
+        evaluations = self.duration / self.eval_every
+        _check(evaluations <= MAX_EVALUATIONS, "schedule.eval_every", self.eval_every,
+               f"schedule.duration / schedule.eval_every must be at most {MAX_EVALUATIONS:,} "
+               f"evaluations, and {self.duration:g} / {self.eval_every:g} is {evaluations:,.0f}")
         if transfer.method != "none":
             _check(math.isfinite(self.transfer_at) and 0 < self.transfer_at <= self.duration,
                    "schedule.transfer_at", self.transfer_at,
@@ -221,6 +229,10 @@ class Settings:
         self.transfer.validate()
         self.schedule.validate(self.transfer)
         self.evaluation.validate()
+        samples = self.schedule.duration * self.explorer.rate
+        _check(samples <= MAX_SAMPLES, "schedule.duration", self.schedule.duration,
+               f"a run may store at most {MAX_SAMPLES:,} samples (about 8 GB), and "
+               f"{self.schedule.duration:g} s x explorer.rate {self.explorer.rate:g}/s is {samples:,.0f}")
         if self.transfer.method != "none":
             own = round(self.schedule.transfer_at * self.explorer.rate)
             needed = 2 * len(self.robot.target.lengths) + 3
