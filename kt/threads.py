@@ -35,8 +35,11 @@ def split_rows(work, n: int, threads: int | None = None, minimum: int = MIN_ROWS
     """``work(start, stop)`` for contiguous ranges covering ``0..n-1``, one per thread (the
     calling thread takes the first). ``work`` must write only its own rows. An error in any
     range is raised here, after every thread has finished."""
+    if n < minimum:  # first: a run's incremental evaluations come here with a few rows
+        work(0, n)
+        return
     threads = cpus() if threads is None else max(1, int(threads))
-    if threads < 2 or n < minimum:
+    if threads < 2:
         work(0, n)
         return
     cuts = [n * t // threads for t in range(threads + 1)]
