@@ -20,7 +20,7 @@ from hydra.errors import CompactHydraException
 from omegaconf import DictConfig
 
 from kt.config import ConfigError, register_schemas, settings_from_config
-from kt.results import RESULTS_NAME, _atomic_write_text, completed_config_hash, write_results
+from kt.results import RESULTS_NAME, atomic_write_text, completed_config_hash, write_results
 
 log = logging.getLogger("kt")
 register_schemas()
@@ -161,7 +161,7 @@ def _save_record(cfg: DictConfig, output_dir: Path) -> None:
     record.mkdir(parents=True, exist_ok=True)
     for name, node in (("config.yaml", cfg), ("hydra.yaml", OmegaConf.create({"hydra": hydra_cfg})),
                        ("overrides.yaml", hydra_cfg.overrides.task)):
-        _atomic_write_text(record / name, OmegaConf.to_yaml(node))
+        atomic_write_text(record / name, OmegaConf.to_yaml(node))
 
 
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:

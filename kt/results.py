@@ -73,7 +73,9 @@ def _umask() -> int:
     return mask
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it and a rename: a reader (or a
+    crash) sees the old file or the new one, never part of it, and no temporary file is left."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; results are for sharing
@@ -101,9 +103,9 @@ def write_results(directory, rows, config_hash: str = "", meta: dict | None = No
         writer.writerow([_format(row[c]) for c in COLUMNS])
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / RESULTS_NAME
-    _atomic_write_text(path, buffer.getvalue())
+    atomic_write_text(path, buffer.getvalue())
     record = {"config_hash": config_hash, "rows": len(rows), **(meta or {})}
-    _atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
     return path
 
 

@@ -415,11 +415,16 @@ def eval_measure(arm, model, n_points, repeats, rng, brute_points=500):
     reaching_errors(arm, model, points[:10])
     kt_ms = [timed(reaching_errors, arm, model, points) * 1e3 for _ in range(repeats)]
     scattered_ms = [timed(reaching_errors, arm, model, scattered) * 1e3 for _ in range(repeats)]
+    threads = cpus()
+    chosen = os.environ.get("KT_THREADS")
     os.environ["KT_THREADS"] = "1"  # the same evaluation on one thread (kt.threads)
     try:
         one_thread_ms = [timed(reaching_errors, arm, model, points) * 1e3 for _ in range(repeats)]
     finally:
-        del os.environ["KT_THREADS"]
+        if chosen is None:
+            del os.environ["KT_THREADS"]
+        else:
+            os.environ["KT_THREADS"] = chosen
     q_stored, x_stored, _ = model.samples()
     subset = points[:: max(1, n_points // brute_points)][:brute_points]
     scale = n_points / len(subset)
@@ -427,7 +432,7 @@ def eval_measure(arm, model, n_points, repeats, rng, brute_points=500):
                 for _ in range(max(1, min(3, repeats - 2)))]
     ckd_ms = [timed(ckdtree_eval, arm, q_stored, x_stored, points) * 1e3 for _ in range(repeats)]
     return {"kt_ms": kt_ms, "scattered_ms": scattered_ms, "one_thread_ms": one_thread_ms,
-            "threads": cpus(), "brute_ms": brute_ms,
+            "threads": threads, "brute_ms": brute_ms,
             "brute_subset": len(subset), "ckdtree_ms": ckd_ms, "n_model": model.n_stored,
             "n_points": n_points, "spacing": spacing}
 
