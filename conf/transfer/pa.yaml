@@ -5,5 +5,7 @@ method: pa
 threshold: null
 # Source samples to transfer; null = as many as a scratch run collects (duration x rate).
 n_source: null
-# uniform: uniform over the source's joint limits (synthesised from its known kinematics).
+# Where the source's experience lies: correspondence (around the commands the target explored,
+# where the map was learned), uniform (over the source's joint limits) or babbling (the
+# source's own goal babbling); README, Choices the paper leaves open.
 source_data: correspondence
