@@ -138,6 +138,16 @@ class TransferConfig:
     inverse_model: str = "knn"
     mlp_epochs: int = 5
 
+    def unused_options(self) -> list[str]:
+        """``key=value`` of the options that act on transferred data (the threshold and issue 7's
+        remedies) set away from their defaults in a run that transfers nothing."""
+        if self.method != "none":
+            return []
+        defaults = TransferConfig()
+        return [f"transfer.{name}={getattr(self, name)!r}"
+                for name in ("threshold", "weight", "weight_decay", "forget_radius", "filter",
+                             "inverse_model") if getattr(self, name) != getattr(defaults, name)]
+
     def validate(self) -> None:
         _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
                f"valid transfer methods: {', '.join(TRANSFER_METHODS)}")

@@ -170,6 +170,9 @@ def _row(settings: Settings, when: float, errors: np.ndarray, model, outcome) ->
 
 def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns)."""
+    unused = settings.transfer.unused_options()
+    if unused:  # a sweep like transfer=none,lpa with a threshold: the scratch job ignores it
+        log.warning("transfer=none transfers nothing, so %s has no effect", ", ".join(unused))
     pair = settings.robot.pair()
     target = pair.target
     explorer_rng, transfer_rng = np.random.default_rng(np.random.SeedSequence(settings.seed)).spawn(2)

@@ -306,3 +306,12 @@ def test_the_remedies_for_inaccurate_transferred_data_act(settings_for):
     before = [{k: v for k, v in r.items() if k != "label"} for r in (mlp[0], plain[0])]
     assert mlp[0]["label"].endswith(" mlp") and before[0] == before[1]
     assert mlp[-1]["mean_error"] != plain[-1]["mean_error"]
+
+
+def test_a_transfer_option_in_a_run_without_transfer_is_named_in_a_warning(settings_for, caplog):
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=none", "transfer.threshold=0.005", "transfer.weight=0.5"))
+        run(settings_for(*SMALL, "transfer=none"))
+    said = [r.getMessage() for r in caplog.records if "has no effect" in r.getMessage()]
+    assert said == ["transfer=none transfers nothing, so transfer.threshold=0.005, "
+                    "transfer.weight=0.5 has no effect"]

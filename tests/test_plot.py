@@ -368,3 +368,16 @@ def test_rate_at_gives_the_mean_and_the_sample_standard_deviation():
     mean, sd, n, when = report.rate_at(frame, "fig3b", "scratch", 90.0)
     assert (n, when) == (3, 60.0)
     assert mean == pytest.approx(0.2) and sd == pytest.approx(0.1)  # ddof=1: sqrt(0.02 / 2)
+
+
+def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
+    frame, _ = report.prepare(load_all([fig3_runs]))
+    ax = plot.fig3b(frame).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines() if not line.get_label().startswith("_")}
+    assert set(lines) == set(report.conditions(frame, "fig3b").index)
+    for label, line in lines.items():
+        rows = frame[(frame["experiment"] == "fig3b") & (frame["label"] == label)]
+        mean = rows.groupby("time")["reaching_rate"].mean()
+        np.testing.assert_allclose(line.get_xdata(), mean.index)
+        np.testing.assert_allclose(line.get_ydata(), mean.to_numpy())
+    assert lines[report.REFERENCE].get_color() == "black"
