@@ -19,11 +19,11 @@ def cpus() -> int:
     already runs a job per CPU), else the CPUs this process may run on, at most ``MAX_THREADS``."""
     chosen = os.environ.get("KT_THREADS", "").strip()
     if chosen:
-        try:
-            return max(1, int(chosen))
-        except ValueError:
+        count = int(chosen) if chosen.isdigit() else 0  # "-2", "many" and "0" are all refused
+        if count < 1:
             raise ValueError(f"KT_THREADS={chosen!r} is not allowed: give a whole number of "
-                             "threads >= 1") from None
+                             "threads >= 1")
+        return count
     try:
         count = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux

@@ -305,8 +305,9 @@ def test_kt_threads_sets_the_thread_count(monkeypatch):
 
     monkeypatch.setenv("KT_THREADS", "1")
     assert cpus() == 1
-    monkeypatch.setenv("KT_THREADS", "many")
-    with pytest.raises(ValueError, match="KT_THREADS='many' is not allowed"):
-        cpus()
+    for bad in ("many", "0", "-2"):
+        monkeypatch.setenv("KT_THREADS", bad)
+        with pytest.raises(ValueError, match=f"KT_THREADS='{bad}' is not allowed"):
+            cpus()
     monkeypatch.delenv("KT_THREADS")
     assert 1 <= cpus() <= 8
