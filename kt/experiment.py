@@ -13,9 +13,12 @@ transfer run and its scratch twin see the same exploration noise and goals.
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import logging
 import time as _time
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +85,38 @@ class MappedSource:
     errors: np.ndarray  # |FK_target(q_hat) - x_hat|, metres (ground truth, for evaluation)
 
 
+_FITS: OrderedDict = OrderedDict()  # fit_domain_map's memo: key -> (fitted map, warnings)
+FIT_MEMO_SIZE = 16
+
+
+def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np.ndarray):
+    """``make_map(method, **params).fit(z_source, z_target)`` and the warnings the fit gave,
+    memoised in this process.
+
+    Why: the fit is deterministic (its seed is in ``params``) and sweeps repeat it. Conditions
+    that differ only after the fit (a threshold, a filter, a weight, forgetting) replay the same
+    samples for the same seed and transfer time: ``make reproduce``'s 240 LPA jobs hold 10
+    distinct fits, and the joblib launcher runs many jobs in each worker process. The key is the
+    exact bytes of both inputs and the parameters, so a hit is the fit a fresh call would make;
+    each caller gets its own copy.
+    """
+    key = hashlib.sha256(repr((method, sorted(params.items()), z_source.shape, z_target.shape,
+                               z_source.dtype.str, z_target.dtype.str)).encode()
+                         + np.ascontiguousarray(z_source).tobytes()
+                         + np.ascontiguousarray(z_target).tobytes()).hexdigest()
+    if key in _FITS:
+        _FITS.move_to_end(key)
+    else:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fitted = make_map(method, **params).fit(z_source, z_target)
+        _FITS[key] = (fitted, tuple(str(w.message) for w in caught))
+        while len(_FITS) > FIT_MEMO_SIZE:
+            _FITS.popitem(last=False)
+    fitted, messages = _FITS[key]
+    return copy.deepcopy(fitted), messages
+
+
 def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
                     rng: np.random.Generator) -> MappedSource:
     """Fit f on the target's samples and their source replays, then map the source data."""
@@ -96,11 +131,9 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
         params = dict(c_min=cfg.c_min, n_min=cfg.n_min, max_components=cfg.max_components,
                       n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
                       random_state=int(rng.integers(2**31 - 1)))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        domain_map = make_map(cfg.method, **params).fit(z_source, z_target)
-    for warning in caught:  # regularised or merged clusters, EM not converged: one line each
-        log.warning("domain map fit: %s", warning.message)
+    domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target)
+    for message in messages:  # regularised or merged clusters, EM not converged: one line each
+        log.warning("domain map fit: %s", message)
     q_s = source_data(pair, settings, q_t, rng)
     z_hat = domain_map.transform(np.hstack([q_s, source.forward(q_s)]))
     q_hat = target.clip(z_hat[:, :d])

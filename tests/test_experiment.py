@@ -227,6 +227,55 @@ def test_a_degenerate_map_fit_is_logged_as_a_warning(settings_for, caplog):
     assert any("degenerate" in r.getMessage() for r in fits)
 
 
+def test_a_memoised_map_fit_gives_the_run_a_fresh_fit_gives(settings_for, monkeypatch, caplog):
+    """Sweeps fit the same map in many jobs (conditions that differ only after the fit): the
+    second fit comes from the process's memo, and the run, its rows and its logged warnings are
+    those of a fresh fit."""
+    import kt.experiment as experiment
+
+    fits = []
+    real = experiment.make_map
+
+    def counting(method, **params):
+        fits.append(params.get("random_state"))
+        return real(method, **params)
+
+    monkeypatch.setattr(experiment, "make_map", counting)
+    monkeypatch.setattr(experiment, "_FITS", type(experiment._FITS)())
+    three = ("robot=three_link", "schedule=three_link", "schedule.duration=300",
+             "schedule.eval_every=100", "schedule.transfer_at=200")
+    runs = []
+    for threshold in ("null", "0.02", "null"):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="kt"):
+            rows = quiet_run(settings_for(*three, f"transfer.threshold={threshold}"))
+        runs.append((rows, [r.getMessage() for r in caplog.records]))
+    assert len(fits) == 1  # one fit for three jobs: the threshold acts after it
+    assert runs[2] == runs[0]  # the hits: the same rows and the same warning lines
+    assert any("degenerate" in line for line in runs[0][1])
+    assert runs[1][0] != runs[0][0]  # the threshold still filters the memoised map's output
+    monkeypatch.setattr(experiment, "_FITS", type(experiment._FITS)())
+    assert quiet_run(settings_for(*three)) == runs[0][0]  # a fresh fit again: the same rows
+    assert len(fits) == 2
+    # The same seed, so the same random_state for the fit and as many correspondences, but other
+    # exploration noise: other correspondences, so a new fit.
+    quiet_run(settings_for(*three, "explorer.noise=0.1"))
+    assert len(fits) == 3 and fits[2] == fits[0]
+
+
+def test_a_memoised_map_is_a_copy(settings_for):
+    """A caller that changes its map does not change the next caller's."""
+    from kt.experiment import fit_domain_map
+
+    rng = np.random.default_rng(0)
+    z_source = rng.random((200, 4))
+    z_target = z_source @ np.diag([1.0, 2.0, 0.5, 1.5]) + 0.1
+    first, _ = fit_domain_map("pa", {}, z_source, z_target)
+    first.__dict__.clear()  # the caller wrecks its copy
+    second, _ = fit_domain_map("pa", {}, z_source, z_target)
+    assert np.allclose(second.transform(z_source[:5]), z_target[:5])
+
+
 # ----------------------------------------------------------------------------- known answers
 def test_reaching_rate_counts_errors_within_the_tolerance():
     from kt.evaluate import reaching_rate
