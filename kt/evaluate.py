@@ -58,13 +58,18 @@ def reaching_rate(errors: np.ndarray, tolerance: float = 0.01) -> float:
 
 
 @njit(cache=True)
-def _retired_neighbour(best_i, found, active):
-    """Whether any cached neighbour has been retired since it was found."""
+def _retired_neighbour(best_i, found, active, out):
+    """``out[r] = 1`` for the test points one of whose cached neighbours has been retired since
+    it was found (their neighbourhoods must be searched again); returns how many."""
+    count = 0
     for r in range(found.shape[0]):
+        out[r] = 0
         for j in range(found[r]):
             if not active[best_i[r, j]]:
-                return True
-    return False
+                out[r] = 1
+                count += 1
+                break
+    return count
 
 
 @njit(cache=True)
@@ -160,10 +165,11 @@ class Evaluator:
     """Reaching errors of a growing model on fixed test points, updated incrementally.
 
     Between two evaluations a run adds a few samples; each test point's k nearest neighbours are
-    kept and only the new samples are folded in (a fresh search when many arrived or a sample was
-    retired), and only the test points whose neighbours changed are executed again (all of them
-    when the group weights changed). The answer is exactly that of ``reaching_errors``: same
-    neighbours, same tie rule, the same arithmetic per test point.
+    kept and only the new samples are folded in (a fresh search when many arrived; a search again
+    for the test points that lost a neighbour to retirement), and only the test points whose
+    neighbours changed are executed again (all of them when the group weights changed). The
+    answer is exactly that of ``reaching_errors``: same neighbours, same tie rule, the same
+    arithmetic per test point.
     """
 
     FRESH_SEARCH = 256  # new samples beyond which a tree search per test point is cheaper
@@ -200,13 +206,19 @@ class Evaluator:
             home = self.arm.limits_array.mean(axis=1, keepdims=True).T
             return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)
         n = model.n_stored
-        fresh = (self.seen == 0 or n - self.seen > self.FRESH_SEARCH
-                 or _retired_neighbour(self.best_i, self.found, model.active_))
+        fresh = self.seen == 0 or n - self.seen > self.FRESH_SEARCH
         changed = np.zeros(self.points.shape[0], dtype=np.bool_)
+        k = self.best_d2.shape[1]
         if fresh:
-            kdtree.knn_many_threaded(model.tree_, model.active_, self.points,
-                                     self.best_d2.shape[1], self.best_d2, self.best_i, self.found)
+            kdtree.knn_many_threaded(model.tree_, model.active_, self.points, k, self.best_d2,
+                                     self.best_i, self.found)
         else:
+            # A test point that lost a neighbour to forgetting is searched again in the tree
+            # (which holds the new samples too); the others keep their neighbours (only
+            # retirement removes points) and fold the new samples in.
+            retired = np.zeros(self.points.shape[0], dtype=np.uint8)
+            again = np.flatnonzero(retired) if _retired_neighbour(
+                self.best_i, self.found, model.active_, retired) else None
             if self.order is None:
                 self._by_x()
             kth = np.empty(self.points.shape[0])
@@ -216,8 +228,18 @@ class Evaluator:
             near = np.zeros(self.points.shape[0], dtype=np.uint8)
             _candidates(model.coords_, model.active_, self.seen, n, self.sorted_x, self.sorted_y,
                         sorted_kth, wide, self.reach, near)
+            rows = self.order[np.flatnonzero(near)]
+            if again is not None:
+                rows = rows[retired[rows] == 0]
             _merge_new(model.coords_, model.active_, self.seen, n, self.points, self.best_d2,
-                       self.best_i, self.found, self.order[np.flatnonzero(near)], changed)
+                       self.best_i, self.found, rows, changed)
+            if again is not None:
+                best_d2, best_i = np.empty((again.size, k)), np.empty((again.size, k), dtype=np.int64)
+                found = np.empty(again.size, dtype=np.int64)
+                kdtree.knn_many_threaded(model.tree_, model.active_, self.points[again], k,
+                                         best_d2, best_i, found)
+                self.best_d2[again], self.best_i[again], self.found[again] = best_d2, best_i, found
+                changed[again] = True
         self.seen = n
         weights = model.group_weights_
         if fresh or self.weights_seen is None or not np.array_equal(weights, self.weights_seen):

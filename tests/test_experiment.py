@@ -175,7 +175,7 @@ def test_incremental_evaluation_equals_a_fresh_one_through_growth_retirement_and
     points = evaluation_points(arm, 0.05)
     evaluator = Evaluator(arm, model, points)
     rng = np.random.default_rng(4)
-    steps = [1, 10, 60, 60, 300, 5, 60, 1000, 60]  # small merges and fresh searches (> 256)
+    steps = [1, 10, 60, 60, 300, 5, 60, 1000, 60, 60, 60, 5]  # merges and fresh searches (> 256)
     for i, chunk in enumerate(steps):
         explorer.explore(chunk)
         if i == 3:  # transferred samples with their own weight, then a new weight
@@ -185,6 +185,12 @@ def test_incremental_evaluation_equals_a_fresh_one_through_growth_retirement_and
             model.set_transfer_weight(0.25)
         if i == 6:  # retire some samples, neighbours of test points among them
             model.retire(rng.choice(model.n_stored, size=model.n_stored // 3, replace=False))
+        if i in (9, 10, 11):  # retire a few cached neighbours between merges (forgetting), and
+            # at 11 a sample of this very interval
+            cached = np.unique(evaluator.best_i[evaluator.found > 0])
+            model.retire(rng.choice(cached, size=5 * (i - 8), replace=False))
+            if i == 11:
+                model.retire(np.array([model.n_stored - 2]))
         np.testing.assert_array_equal(evaluator.errors(), reaching_errors(arm, model, points),
                                       err_msg=f"after step {i}")
 
