@@ -37,7 +37,9 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    The goal is judged on the growth of the resident set while the model is built (the interpreter
    with numpy, numba and Hydra already holds ~185 MB before the first sample; printed too).
 5. Full runs of ``kt.experiment.run`` with Hydra-composed settings: the default two-link run (LPA
-   at 180 s, 1000 s), a three-link LPA run (5000 s) and a long three-link run
+   at 180 s, 1000 s), a three-link LPA run (5000 s; each repeat fits its domain map afresh, and
+   once more with the fit memoised, as a sweep's next condition of the same seed) and a long
+   three-link run
    (``schedule.duration=200000 transfer=none``, with ``schedule.eval_every=20000`` and with the
    default 60 s, i.e. 3334 evaluations).
 6. Memory latency: nanoseconds per dependent load (a pointer chase) in working sets of 256 KB,
@@ -496,15 +498,24 @@ def memory_measure(n: int, budget: float, log=print) -> dict | None:
 
 
 def full_runs(specs, log=print) -> list[dict]:
+    """Each repeat a whole run as a sweep job's first run of its seed: the process's memo of
+    domain-map fits (``kt.experiment.fit_domain_map``) is emptied first, or every repeat after
+    the first would reuse the first one's fit. A spec with a fourth item ``True`` times the
+    other case: the fit memoised by a run before (a sweep's other conditions of the same seed)."""
+    from kt import experiment
     from kt.experiment import run
 
     warnings.filterwarnings("ignore")
     run(settings_for("schedule.duration=120", "schedule.transfer_at=60"))  # loads compiled code
     results = []
-    for name, overrides, repeats in specs:
+    for name, overrides, repeats, *memo in specs:
         settings = settings_for(*overrides)
+        if memo:
+            run(settings)
         times = []
         for _ in range(repeats):
+            if not memo:
+                experiment._FITS.clear()
             started = time.perf_counter()
             rows = run(settings)
             times.append(time.perf_counter() - started)
@@ -781,7 +792,9 @@ def main(argv=None) -> int:
     if not args.no_runs:
         log("full runs")
         specs = [("two_link default (LPA@180, 1000 s)", [], 1 if args.quick else repeats),
-                 ("three_link LPA@900, 5000 s", robot_overrides("three_link"), 1 if args.quick else 3)]
+                 ("three_link LPA@900, 5000 s", robot_overrides("three_link"), 1 if args.quick else 3),
+                 ("three_link LPA@900, 5000 s, its map fit memoised (a sweep's next condition of the seed)",
+                  robot_overrides("three_link"), 1 if args.quick else 3, True)]
         if not args.quick:
             long = robot_overrides("three_link") + ["schedule.duration=200000", "transfer=none"]
             specs.append(("three_link 200000 s, transfer=none, eval_every=20000",
