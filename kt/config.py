@@ -26,6 +26,7 @@ INVERSE_MODELS = ("knn", "mlp")
 
 MAX_EVALUATIONS = 1_000_000  # rows of one results.csv
 MAX_SAMPLES = 100_000_000  # samples one run may store: about 8 GB of model arrays
+MAX_K = 1000  # neighbours the inverse model averages; the evaluation keeps k per test point
 
 
 class ConfigError(ValueError):
@@ -105,7 +106,10 @@ class ExplorerConfig:
 
     def validate(self) -> None:
         _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
-        _integer("explorer.k", self.k, 1, "it must be an integer >= 1")
+        _integer("explorer.k", self.k, 1, f"it must be an integer from 1 to {MAX_K}")
+        _check(self.k <= MAX_K, "explorer.k", self.k,
+               f"it must be an integer from 1 to {MAX_K} (the model averages the commands of k "
+               "samples; the evaluation keeps k neighbours for every test point)")
         _check(self.weights in WEIGHTS, "explorer.weights", self.weights, f"valid: {', '.join(WEIGHTS)}")
         _check(math.isfinite(self.noise) and self.noise >= 0, "explorer.noise", self.noise,
                "it must be a fraction of the joint range >= 0")
