@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import logging
+import threading
 import time as _time
 import warnings
 from collections import OrderedDict
@@ -86,6 +87,7 @@ class MappedSource:
 
 
 _FITS: OrderedDict = OrderedDict()  # fit_domain_map's memo: key -> (fitted map, warnings)
+_FITS_LOCK = threading.Lock()
 FIT_MEMO_SIZE = 16
 
 
@@ -104,16 +106,20 @@ def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np
                                z_source.dtype.str, z_target.dtype.str)).encode()
                          + np.ascontiguousarray(z_source).tobytes()
                          + np.ascontiguousarray(z_target).tobytes()).hexdigest()
-    if key in _FITS:
-        _FITS.move_to_end(key)
-    else:
+    with _FITS_LOCK:  # jobs on a thread-based launcher share the memo
+        hit = _FITS.get(key)
+        if hit is not None:
+            _FITS.move_to_end(key)
+    if hit is None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             fitted = make_map(method, **params).fit(z_source, z_target)
-        _FITS[key] = (fitted, tuple(str(w.message) for w in caught))
-        while len(_FITS) > FIT_MEMO_SIZE:
-            _FITS.popitem(last=False)
-    fitted, messages = _FITS[key]
+        hit = (fitted, tuple(str(w.message) for w in caught))
+        with _FITS_LOCK:
+            _FITS[key] = hit
+            while len(_FITS) > FIT_MEMO_SIZE:
+                _FITS.popitem(last=False)
+    fitted, messages = hit
     return copy.deepcopy(fitted), messages
 
 
