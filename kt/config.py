@@ -27,6 +27,7 @@ INVERSE_MODELS = ("knn", "mlp")
 MAX_EVALUATIONS = 1_000_000  # rows of one results.csv
 MAX_SAMPLES = 100_000_000  # samples one run may store: about 8 GB of model arrays
 MAX_K = 1000  # neighbours the inverse model averages; the evaluation keeps k per test point
+MAX_NEIGHBOURS = 50_000_000  # test points x explorer.k the evaluation keeps: about 0.8 GB
 
 
 class ConfigError(ValueError):
@@ -247,6 +248,7 @@ class Settings:
         _check(samples <= MAX_SAMPLES, "schedule.duration", self.schedule.duration,
                f"a run may store at most {MAX_SAMPLES:,} samples (about 8 GB), and "
                f"{self.schedule.duration:g} s x explorer.rate {self.explorer.rate:g}/s is {samples:,.0f}")
+        self._check_evaluation_size()
         if self.transfer.method != "none":
             own = round(self.schedule.transfer_at * self.explorer.rate)
             needed = 2 * len(self.robot.target.lengths) + 3
@@ -254,6 +256,20 @@ class Settings:
                    f"transfer needs at least {needed} correspondences, and {self.schedule.transfer_at:g} s "
                    f"x explorer.rate {self.explorer.rate:g}/s gives {own}")
         return self
+
+    def _check_evaluation_size(self) -> None:
+        """The evaluation keeps k neighbours (16 bytes each) for every test point: a fine
+        ``evaluation.spacing`` with a large ``explorer.k`` would die allocating gigabytes."""
+        from kt.evaluate import evaluation_points, grid_per_joint
+
+        k, joints = self.explorer.k, len(self.robot.target.lengths)
+        if k * grid_per_joint(joints) ** joints <= MAX_NEIGHBOURS:
+            return  # no spacing gives more test points than the joint grid has positions
+        n = len(evaluation_points(self.robot.pair().target, self.evaluation.spacing))
+        _check(n * k <= MAX_NEIGHBOURS, "evaluation.spacing", self.evaluation.spacing,
+               f"the evaluation keeps explorer.k={k} neighbours for each of its {n:,} test points, "
+               f"{n * k:,} in all, and at most {MAX_NEIGHBOURS:,} (about 0.8 GB) are allowed: use a "
+               "larger evaluation.spacing or a smaller explorer.k")
 
     @property
     def run_label(self) -> str:

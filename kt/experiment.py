@@ -97,30 +97,39 @@ def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np
 
     Why: the fit is deterministic (its seed is in ``params``) and sweeps repeat it. Conditions
     that differ only after the fit (a threshold, a filter, a weight, forgetting) replay the same
-    samples for the same seed and transfer time: ``make reproduce``'s 240 LPA jobs hold 10
-    distinct fits, and the joblib launcher runs many jobs in each worker process. The key is the
-    exact bytes of both inputs and the parameters, so a hit is the fit a fresh call would make;
-    each caller gets its own copy.
+    samples for the same seed and transfer time: the 60 LPA jobs of ``experiment=fig5`` hold 10
+    distinct fits, those of ``negative_transfer`` 90 and 10, and the joblib launcher runs many
+    jobs in each worker process. The key is the exact bytes of both inputs and the parameters
+    (plain values only; anything else is fitted afresh), so a hit is the fit a fresh call would
+    make; each caller gets its own copy.
     """
-    key = hashlib.sha256(repr((method, sorted(params.items()), z_source.shape, z_target.shape,
-                               z_source.dtype.str, z_target.dtype.str)).encode()
-                         + np.ascontiguousarray(z_source).tobytes()
-                         + np.ascontiguousarray(z_target).tobytes()).hexdigest()
-    with _FITS_LOCK:  # jobs on a thread-based launcher share the memo
-        hit = _FITS.get(key)
-        if hit is not None:
+    # The fit sees the very arrays the key hashes (a Fortran-ordered copy of the same numbers
+    # can fit differently in the last bits).
+    z_source = np.ascontiguousarray(z_source, dtype=np.float64)
+    z_target = np.ascontiguousarray(z_target, dtype=np.float64)
+    plain = all(v is None or isinstance(v, (bool, int, float, str)) for v in params.values())
+    key = None
+    if plain:  # a Generator as random_state has no key: its repr is an address
+        key = hashlib.sha256(repr((method, sorted(params.items()), z_source.shape,
+                                   z_target.shape)).encode()
+                             + z_source.tobytes() + z_target.tobytes()).hexdigest()
+    # One fit at a time under the lock: jobs on a thread-based launcher share the memo, and
+    # catching warnings is not thread-safe either.
+    with _FITS_LOCK:
+        hit = _FITS.get(key) if key else None
+        if hit is None:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                fitted = make_map(method, **params).fit(z_source, z_target)
+            hit = (fitted, tuple(str(w.message) for w in caught))
+            if key:
+                _FITS[key] = hit
+                while len(_FITS) > FIT_MEMO_SIZE:
+                    _FITS.popitem(last=False)
+        else:
             _FITS.move_to_end(key)
-    if hit is None:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            fitted = make_map(method, **params).fit(z_source, z_target)
-        hit = (fitted, tuple(str(w.message) for w in caught))
-        with _FITS_LOCK:
-            _FITS[key] = hit
-            while len(_FITS) > FIT_MEMO_SIZE:
-                _FITS.popitem(last=False)
-    fitted, messages = hit
-    return copy.deepcopy(fitted), messages
+        fitted, messages = hit
+        return copy.deepcopy(fitted), messages
 
 
 def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,

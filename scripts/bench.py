@@ -508,7 +508,8 @@ def full_runs(specs, log=print) -> list[dict]:
     warnings.filterwarnings("ignore")
     run(settings_for("schedule.duration=120", "schedule.transfer_at=60"))  # loads compiled code
     results = []
-    for name, overrides, repeats, *memo in specs:
+    for name, overrides, repeats, *extra in specs:
+        memo = bool(extra and extra[0])
         settings = settings_for(*overrides)
         if memo:
             run(settings)

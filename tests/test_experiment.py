@@ -187,7 +187,8 @@ def test_incremental_evaluation_equals_a_fresh_one_through_growth_retirement_and
             model.retire(rng.choice(model.n_stored, size=model.n_stored // 3, replace=False))
         if i in (9, 10, 11):  # retire a few cached neighbours between merges (forgetting), and
             # at 11 a sample of this very interval
-            cached = np.unique(evaluator.best_i[evaluator.found > 0])
+            columns = np.arange(model.k)[None, :] < evaluator.found[:, None]
+            cached = np.unique(evaluator.best_i[columns])  # only the columns in use
             model.retire(rng.choice(cached, size=5 * (i - 8), replace=False))
             if i == 11:
                 model.retire(np.array([model.n_stored - 2]))
@@ -280,6 +281,41 @@ def test_a_memoised_map_is_a_copy(settings_for):
     first.__dict__.clear()  # the caller wrecks its copy
     second, _ = fit_domain_map("pa", {}, z_source, z_target)
     assert np.allclose(second.transform(z_source[:5]), z_target[:5])
+
+
+def test_a_memoised_fit_sees_the_arrays_its_key_hashes():
+    """The key hashes C-ordered bytes, so the fit runs on them too: the same numbers in Fortran
+    order give the map a fresh fit on C-ordered arrays gives, hit or miss; a random_state that
+    is not a plain value (a Generator) is never memoised."""
+    import kt.experiment as experiment
+    from kt.transfer import make_map
+
+    rng = np.random.default_rng(1)
+    z_source = rng.random((300, 5))
+    z_target = z_source @ rng.random((5, 5)) + 0.1 * rng.random((300, 5))
+    fresh = make_map("pa").fit(z_source, z_target).transform(z_source)
+    experiment._FITS.clear()
+    for _ in range(2):  # a miss, then a hit
+        fitted, _ = experiment.fit_domain_map("pa", {}, np.asfortranarray(z_source),
+                                              np.asfortranarray(z_target))
+        np.testing.assert_array_equal(fitted.transform(z_source), fresh)
+    before = len(experiment._FITS)
+    params = dict(max_components=2, n_restarts=1, motor_dims=3,
+                  random_state=np.random.default_rng(0))
+    experiment.fit_domain_map("lpa", params, z_source, z_target)
+    assert len(experiment._FITS) == before
+
+
+def test_a_large_k_with_a_fine_evaluation_grid_is_refused(settings_for):
+    """The evaluation keeps k neighbours per test point: explorer.k=1000 with 1 mm test points
+    (401,047 of them for the three-link arm) would allocate 6.4 GB; it is refused up front, and
+    explorer.k=1000 at the default spacing is not."""
+    from kt.config import ConfigError
+
+    three = ("robot=three_link", "schedule=three_link", "explorer.k=1000")
+    with pytest.raises(ConfigError, match=r"evaluation\.spacing=0\.001 .*explorer\.k=1000.*401,047"):
+        settings_for(*three, "evaluation.spacing=0.001")
+    assert settings_for(*three).explorer.k == 1000
 
 
 # ----------------------------------------------------------------------------- known answers
