@@ -107,10 +107,10 @@ class ExplorerConfig:
 
     def validate(self) -> None:
         _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
-        _integer("explorer.k", self.k, 1, f"it must be an integer from 1 to {MAX_K}")
-        _check(self.k <= MAX_K, "explorer.k", self.k,
-               f"it must be an integer from 1 to {MAX_K} (the model averages the commands of k "
-               "samples; the evaluation keeps k neighbours for every test point)")
+        k_allowed = (f"it must be an integer from 1 to {MAX_K} (the model averages the commands of "
+                     "k samples; the evaluation keeps k neighbours for every test point)")
+        _integer("explorer.k", self.k, 1, k_allowed)
+        _check(self.k <= MAX_K, "explorer.k", self.k, k_allowed)
         _check(self.weights in WEIGHTS, "explorer.weights", self.weights, f"valid: {', '.join(WEIGHTS)}")
         _check(math.isfinite(self.noise) and self.noise >= 0, "explorer.noise", self.noise,
                "it must be a fraction of the joint range >= 0")
