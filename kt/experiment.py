@@ -88,7 +88,10 @@ class MappedSource:
 
 _FITS: OrderedDict = OrderedDict()  # fit_domain_map's memo: key -> (fitted map, warnings)
 _FITS_LOCK = threading.Lock()
-FIT_MEMO_SIZE = 16
+# Least recently used goes first. A sweep that runs its seeds for one condition, then for the
+# next, hits only if every seed's fit is still held: room for 128 (a three-link LPA map pickles
+# to about 50 KB).
+FIT_MEMO_SIZE = 128
 
 
 def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np.ndarray):
