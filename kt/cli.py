@@ -21,6 +21,7 @@ from omegaconf import DictConfig
 
 from kt.config import ConfigError, register_schemas, settings_from_config
 from kt.results import RESULTS_NAME, atomic_write_text, completed_config_hash, write_results
+from kt.sweep import JOB_SKIPPED
 
 log = logging.getLogger("kt")
 register_schemas()
@@ -216,11 +217,12 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
 
 
 @hydra.main(version_base="1.3", config_path="pkg://kt.conf", config_name="config")
-def _hydra_entry(cfg: DictConfig) -> None:
+def _hydra_entry(cfg: DictConfig) -> str:
     output_dir = Path(HydraConfig.get().runtime.output_dir)
     path = run_job(cfg, output_dir)
     if HydraConfig.get().mode.name == "RUN":
         print(f"results: {path or output_dir / RESULTS_NAME}")
+    return JOB_SKIPPED if path is None else str(path)  # for the sweep's progress lines
 
 
 CONFIG_GROUPS = ("robot", "explorer", "transfer", "schedule", "experiment")
@@ -344,12 +346,38 @@ def _note_single_preset(args: list[str]) -> None:
               "condition=NAME for one of its conditions)", file=sys.stderr)
 
 
+_LAUNCHER_EXTRAS = {"ray": "ray"}  # launcher configs whose plugin is an optional extra of kt
+
+
+def _check_launcher(args: list[str]) -> str | None:
+    """One sentence if ``hydra/launcher=NAME`` names a packaged launcher whose plugin is not
+    installed; Hydra would fail on it with a traceback."""
+    import importlib
+    from importlib.resources import files
+
+    for arg in args:
+        key, _, name = arg.partition("=")
+        if key != "hydra/launcher" or name not in _LAUNCHER_EXTRAS:
+            continue
+        text = (files("kt.conf") / "hydra" / "launcher" / f"{name}.yaml").read_text()
+        target = next(line.split(":", 1)[1].strip() for line in text.splitlines()
+                      if line.startswith("_target_:"))
+        try:
+            importlib.import_module(target.rpartition(".")[0])
+        except ImportError:
+            return (f"hydra/launcher={name} needs its Hydra plugin, which is not installed: "
+                    f"pip install \"kt[{_LAUNCHER_EXTRAS[name]}]\" (in a checkout: "
+                    f".venv/bin/pip install -e \".[{_LAUNCHER_EXTRAS[name]}]\")")
+    return None
+
+
 def run_main() -> None:
     """``kt-run``."""
-    message = _check_overrides(sys.argv[1:]) or _check_output_dir(sys.argv[1:])
+    args = sys.argv[1:]
+    message = _check_overrides(args) or _check_launcher(args) or _check_output_dir(args)
     if message:
         _fail(message)
-    _note_single_preset(sys.argv[1:])
+    _note_single_preset(args)
     try:
         _hydra_entry()
     except KeyboardInterrupt:

@@ -43,6 +43,7 @@ log = logging.getLogger("kt.sweep")
 
 LEDGER_PREFIX = ".kt-progress-"
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+JOB_SKIPPED = "skipped"  # what kt-run's task function returns for a job already complete
 
 
 def count_sweep_jobs(config: DictConfig) -> Optional[int]:
@@ -109,7 +110,6 @@ class SweepProgress(Callback):
         self._main_pid: Optional[int] = None
         self._total: Optional[int] = None
         self._started = 0.0
-        self._job_was_complete = False
         self._reported = 0
         self._first_work: Optional[tuple[float, int]] = None  # (when, jobs worked) first seen
         self._lock: Optional[threading.Lock] = None
@@ -197,24 +197,25 @@ class SweepProgress(Callback):
                 log.info(self._line(ran, skipped, failed))
 
     # ---- the process that runs the job --------------------------------------------------------
-    def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if self._ledger is None:
-            return
-        from kt.results import completed_config_hash
-
-        output_dir = OmegaConf.select(config, "hydra.runtime.output_dir")
-        self._job_was_complete = bool(output_dir) and completed_config_hash(output_dir) is not None
-
     def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
         if self._ledger is None:
             return
         from hydra.core.utils import JobStatus
 
+        num = OmegaConf.select(config, "hydra.job.num", default=None)
         if job_return.status != JobStatus.COMPLETED:
             status = "failed"
+            # Hydra prints the error of the first failed job only, at the end of the sweep: each
+            # failed job says why here, in its log and on the console.
+            try:
+                job_return.return_value
+            except Exception as error:  # the property re-raises the job's exception
+                overrides = " ".join(OmegaConf.select(config, "hydra.overrides.task", default=[]) or [])
+                text = str(error) if getattr(error, "__module__", "").startswith("kt.") \
+                    else f"{type(error).__name__}: {error}"
+                log.error("sweep: job %s (%s) failed: %s", num, overrides, text)
         else:
-            status = "skipped" if self._job_was_complete else "ran"
-        num = OmegaConf.select(config, "hydra.job.num", default=None)
+            status = "skipped" if job_return.return_value == JOB_SKIPPED else "ran"
         name = f"{num if num is not None else f'{os.getpid()}-{time.time_ns()}'}.{status}"
         try:
             Path(self._ledger, name).touch()

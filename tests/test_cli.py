@@ -385,3 +385,33 @@ def test_a_run_dir_that_cannot_be_made_fails_in_one_line(kt_run, tmp_path):
     # the check makes and removes the folders it needs: nothing is left of a directory it made
     assert cli._check_output_dir([f"hydra.sweep.dir={tmp_path / 'new' / 'deep'}"]) is None
     assert not (tmp_path / "new").exists()
+
+
+def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, monkeypatch):
+    """hydra/launcher=ray without hydra-ray-launcher: kt's sentence and the pip command, not
+    Hydra's traceback; the check itself finds a missing plugin and passes an installed one."""
+    import importlib
+    import importlib.util
+
+    from kt import cli
+
+    real = importlib.import_module
+
+    def without_ray(name, *args, **kwargs):
+        if name.startswith("hydra_plugins.hydra_ray_launcher"):
+            raise ModuleNotFoundError(name)
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(importlib, "import_module", without_ray)
+    message = cli._check_launcher(["-m", "hydra/launcher=ray"])
+    assert message and message.startswith("hydra/launcher=ray needs its Hydra plugin") \
+        and 'pip install "kt[ray]"' in message
+    monkeypatch.setattr(importlib, "import_module", real)
+    assert cli._check_launcher(["hydra/launcher=joblib"]) is None
+    if importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None:
+        result = kt_run(tmp_path, "-m", "seed=0,1", "hydra/launcher=ray",
+                        f"hydra.sweep.dir={tmp_path / 'sweep'}")
+        lines = output_lines(result)
+        assert result.returncode == 2 and len(lines) == 1, lines
+        assert lines[0] == f"kt-run: error: {message}"
+        assert not (tmp_path / "sweep").exists()

@@ -143,13 +143,17 @@ def test_basic_sweep_skips_finished_jobs_and_reruns_only_missing_ones(tmp_path, 
     (job_dir(sweep, 2) / "results.csv").unlink()
     # a kill between the renames of results.csv and results.json: the job is not complete
     (job_dir(sweep, 4) / "results.json").unlink()
+    # a results.csv cut short after kt wrote it: run again, and counted as run, not skipped
+    cut = job_dir(sweep, 5) / "results.csv"
+    cut.write_bytes(b"".join(cut.read_bytes().splitlines(keepends=True)[:-1]))
     third = kt(tmp_path, sweep, "seed=range(6)")
-    assert third.output.count("already complete, skipped") == 4
-    assert "sweep: 6/6 jobs done (4 skipped)" in third.output
+    assert third.output.count("already complete, skipped") == 3
+    assert "sweep: 6/6 jobs done (3 skipped)" in third.output
+    assert "so running again" in third.output
     assert "seed=4/results.csv has no readable results.json (an interrupted write); running again" \
         in third.output
     after = stamps(sweep, seeds)
-    rerun = (2, 4)
+    rerun = (2, 4, 5)
     assert {k: v for k, v in after.items() if k[0] not in rerun} == \
         {k: v for k, v in before.items() if k[0] not in rerun}
     assert results_bytes(sweep, seeds) == reference
@@ -174,13 +178,21 @@ def test_job_dir_with_results_of_another_config_is_refused(tmp_path, reference):
 
 def test_a_bad_value_fails_its_job_with_one_line_and_the_others_run(tmp_path):
     sweep = tmp_path / "sweep"
-    done = kt(tmp_path, sweep, "seed=0", "explorer.noise=0.05,-1", check=False)
+    done = kt(tmp_path, sweep, "seed=0", "explorer.noise=0.05,-1,-2", check=False)
     assert done.returncode != 0
     assert "Traceback" not in done.output, done.output[-3000:]
     errors = [line for line in done.output.splitlines() if line.startswith("kt-run: error: ")]
     assert len(errors) == 1 and re.match(r"kt-run: error: explorer\.noise=-1(\.0)? is not allowed",
                                          errors[0]), done.output[-3000:]
     assert len(list(sweep.glob("*/results.csv"))) == 1
+    # Hydra prints the first failure's reason only: every failed job logs its own, in its log too
+    for value in ("-1", "-2"):
+        assert re.search(rf"\[ERROR\] - sweep: job \d \(.*explorer\.noise={value}.*\) failed: "
+                         rf"kt-run: error: explorer\.noise={value}(\.0)? is not allowed", done.output), \
+            done.output[-3000:]
+        log = next(sweep.glob(f"*explorer.noise={value}*/kt-run.log")).read_text()
+        assert f"explorer.noise={value}" in log and "failed: kt-run: error:" in log
+    assert "sweep: 3/3 jobs done (2 failed)" in done.output
 
 
 def test_joblib_matches_basic_and_draws_no_bars_in_workers(tmp_path, reference):

@@ -6,7 +6,7 @@
 #   hydra.launcher.ray.init.num_cpus=4     cores of the local ray instance (null = all)
 #   hydra.launcher.ray.remote.num_cpus=1   cores reserved per job (a kt job is single-threaded)
 # Ray writes session files under the temp folder (/tmp/ray) and ~/.cache.
-# Without hydra-ray-launcher installed, this launcher fails with "Error locating target".
+# Without hydra-ray-launcher installed, kt-run says so in one line and exits 2 (kt/cli.py).
 #
 # This file shadows the structured config of the same name that hydra-ray-launcher 1.2 registers
 # (see conf/hydra/launcher/joblib.yaml for why it repeats every key).
