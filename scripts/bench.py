@@ -41,7 +41,7 @@ What is measured (every timing goes through the code ``kt-run`` uses):
    once more with the fit memoised, as a sweep's next condition of the same seed) and a long
    three-link run
    (``schedule.duration=200000 transfer=none``, with ``schedule.eval_every=20000`` and with the
-   default 60 s, i.e. 3334 evaluations).
+   default 60 s, i.e. 3335 evaluations: 0, 60, ..., 199980 and 200000).
 6. Memory latency: nanoseconds per dependent load (a pointer chase) in working sets of 256 KB,
    4 MB and 64 MB. A query walks ~20 tree levels whose rows depend on each other; at 10^3 samples
    they sit in the first-level cache, at 10^6 most of the lower levels come from memory, so this
@@ -800,7 +800,7 @@ def main(argv=None) -> int:
             long = robot_overrides("three_link") + ["schedule.duration=200000", "transfer=none"]
             specs.append(("three_link 200000 s, transfer=none, eval_every=20000",
                           long + ["schedule.eval_every=20000"], 2))
-            specs.append(("three_link 200000 s, transfer=none, default eval_every=60 (3334 evaluations)",
+            specs.append(("three_link 200000 s, transfer=none, default eval_every=60 (3335 evaluations)",
                           long, 1))
         results["runs"] = full_runs(specs, log=log)
     if args.reproduce:
