@@ -32,6 +32,8 @@ from kt.robots import RobotPair
 from kt.transfer import make_map, transfer_accuracy
 
 log = logging.getLogger("kt")
+FEW_TEST_POINTS = 100  # fewer make the reaching rate coarse: a run warns
+WIDE_NOISE = 1.0  # explorer.noise above one joint range (a standard deviation): a run warns
 
 
 @dataclass
@@ -233,7 +235,15 @@ def run(settings: Settings, progress=None) -> list[dict]:
     explorer = GoalBabbling.create(target, model, explorer_rng, noise=cfg.noise,
                                    goal_region=cfg.goal_region, goal_cell=cfg.goal_cell,
                                    motor_babbling=cfg.motor_babbling)
-    evaluator = Evaluator(target, model, evaluation_points(target, settings.evaluation.spacing))
+    points = evaluation_points(target, settings.evaluation.spacing)
+    if len(points) < FEW_TEST_POINTS:
+        log.warning("evaluation.spacing=%g m leaves %d test point%s, so the reaching rate moves in "
+                    "steps of %.0f %% (the default 0.02 m gives thousands)", settings.evaluation.spacing,
+                    len(points), "" if len(points) == 1 else "s", 100 / len(points))
+    if cfg.noise > WIDE_NOISE:
+        log.warning("explorer.noise=%g is a standard deviation of %g joint ranges: most commands are "
+                    "clipped to a joint limit (the default is 0.05)", cfg.noise, cfg.noise)
+    evaluator = Evaluator(target, model, points)
     pending_transfer = settings.transfer.method != "none"
     outcome = None
     rows = []

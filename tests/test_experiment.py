@@ -406,3 +406,18 @@ def test_a_transfer_option_in_a_run_without_transfer_is_named_in_a_warning(setti
     said = [r.getMessage() for r in caplog.records if "has no effect" in r.getMessage()]
     assert said == ["transfer=none transfers nothing, so transfer.threshold=0.005, "
                     "transfer.weight=0.5 has no effect"]
+
+
+def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(settings_for, caplog):
+    """Legal but odd values run, and the log says what they do to the numbers."""
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=none"))
+        assert not caplog.records
+        run(settings_for(*SMALL, "transfer=none", "evaluation.spacing=10", "explorer.noise=3"))
+    said = [r.getMessage() for r in caplog.records]
+    assert len(said) == 2, said
+    coarse = said[0]
+    assert coarse.startswith("evaluation.spacing=10 m leaves ") and "test point" in coarse
+    count = int(coarse.split(" leaves ")[1].split()[0])
+    assert 1 <= count < 100 and f"steps of {100 / count:.0f} %" in coarse
+    assert said[1].startswith("explorer.noise=3 is a standard deviation of 3 joint ranges")
