@@ -142,8 +142,8 @@ class Forgetting:
         self.active = np.zeros(capacity, dtype=np.uint8)
         self.index = np.zeros(capacity, dtype=np.int64)
         self.radius = float(radius)
-        scaled = (q_transferred - lower) / (upper - lower)
-        _fill_tree(self.tree, self.active, scaled)
+        if n:  # the empty tree of _NO_FORGETTING: no call, so importing kt compiles nothing
+            _fill_tree(self.tree, self.active, (q_transferred - lower) / (upper - lower))
         self.index[:n] = model_index
 
 
