@@ -1,10 +1,22 @@
-"""Run every paper experiment (10 seeds each) with kt-run on the joblib launcher, then kt-plot.
+"""Run every paper experiment (10 seeds each) with kt-run, then kt-plot.
 
     python scripts/reproduce.py [--out outputs] [--jobs N] [--only fig3a fig3b ...]
 
 Each preset's sweep goes to OUT/runs/<preset>/; figures to OUT/figures/, the report to
 OUT/report.md. Jobs whose results.csv is complete for the same config are skipped, so running it
 again after an interruption finishes the rest (delete OUT/runs to start over).
+
+How the CPUs are used: up to ``--jobs`` presets run at once, each in one kt-run of its own, the
+longest first; a preset's jobs run in that process (Hydra's basic launcher), or on the joblib
+launcher with ``--jobs // presets at once`` workers when there are more CPUs than presets. Most of
+a preset's jobs compute for less than 0.1 s, so a joblib pool per preset (its start-up, each
+worker's imports, the pickling of every job) cost more than it gave on 2 CPUs; one process per
+preset also lets every job of a preset reuse the seed's memoised domain-map fit.
+
+First, one process compiles kt's numba kernels (a few seconds when they are cached, about 40 s on
+a fresh install): kt-runs running side by side would otherwise compile them at the same time,
+and numba's cache index is not safe when two processes save different signatures of one function
+together.
 """
 
 from __future__ import annotations
@@ -18,6 +30,9 @@ import time
 from pathlib import Path
 
 PRESETS = ("fig3a", "fig3b", "fig4", "fig4_uniform", "fig5", "negative_transfer")
+# Longest first (one process each, on this 2-core machine: about 48, 34, 14, 12, 11 and 11 s),
+# so that the last preset to start is a short one.
+LONGEST_FIRST = ("negative_transfer", "fig5", "fig3b", "fig3a", "fig4", "fig4_uniform")
 
 
 def _kt(command: str) -> str:
@@ -25,33 +40,81 @@ def _kt(command: str) -> str:
     return str(local) if local.exists() else (shutil.which(command) or command)
 
 
+def compile_kernels() -> None:
+    """Run two short experiments that between them compile every numba kernel the presets use:
+    a two-link LPA transfer (exploration, insertion, fresh and incremental evaluation) and a
+    three-link run that forgets (the k-d tree over three joints, retired neighbours)."""
+    import logging
+
+    from hydra import compose, initialize_config_module
+
+    import kt.cli  # noqa: F401 (registers the config schema)
+    from kt.config import settings_from_config
+    from kt.experiment import run
+
+    short = ["schedule.duration=300", "schedule.eval_every=60", "schedule.transfer_at=120"]
+    logging.getLogger("kt").setLevel(logging.ERROR)  # the short runs' map-fit warnings
+    with initialize_config_module(config_module="kt.conf", version_base="1.3"):
+        for overrides in ([], ["robot=three_link", "schedule=three_link", "transfer.forget_radius=0.05"]):
+            run(settings_from_config(compose("config", overrides + short)))
+    logging.getLogger("kt").setLevel(logging.NOTSET)
+
+
+def run_presets(commands: dict, slots: int, env=None, poll: float = 0.05) -> tuple[dict, str | None]:
+    """Run ``commands`` (preset -> argv, in order) with at most ``slots`` at once.
+
+    Returns (preset -> seconds for those that succeeded, the first failure's message or None).
+    After a failure no preset starts; the running ones finish (their jobs are kept)."""
+    queue, running, seconds, failure = list(commands), {}, {}, None
+    while running or (queue and failure is None):
+        while queue and failure is None and len(running) < slots:
+            preset = queue.pop(0)
+            print("$", " ".join(commands[preset]), flush=True)
+            running[preset] = (subprocess.Popen(commands[preset], env=env, stdout=subprocess.DEVNULL),
+                               time.perf_counter())
+        for preset, (process, started) in list(running.items()):
+            if process.poll() is None:
+                continue
+            del running[preset]
+            if process.returncode == 0:
+                seconds[preset] = time.perf_counter() - started
+                print(f"  {preset}: {seconds[preset]:.1f} s", flush=True)
+            elif failure is None:
+                failure = f"{preset} failed (exit {process.returncode})"
+        time.sleep(poll)
+    return seconds, failure
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="outputs")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 2,
+                        help="CPUs to use (default: all)")
     parser.add_argument("--only", nargs="+", choices=PRESETS, default=list(PRESETS))
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     out = Path(args.out)
     env = dict(os.environ, KT_NO_PROGRESS="1")
     started = time.perf_counter()
-    timings = []
-    for preset in args.only:
-        t0 = time.perf_counter()
-        command = [_kt("kt-run"), "-m", f"experiment={preset}", "hydra/launcher=joblib",
-                   f"hydra.launcher.n_jobs={args.jobs}", f"hydra.sweep.dir={out / 'runs' / preset}"]
-        print("$", " ".join(command), flush=True)
-        result = subprocess.run(command, env=env, stdout=subprocess.DEVNULL)
-        if result.returncode != 0:
-            print(f"reproduce: {preset} failed (exit {result.returncode})", file=sys.stderr)
-            return result.returncode
-        timings.append((preset, time.perf_counter() - t0))
-        print(f"  {preset}: {timings[-1][1]:.1f} s", flush=True)
+    compile_kernels()
+    print(f"  kernels compiled or loaded: {time.perf_counter() - started:.1f} s", flush=True)
+    presets = [p for p in LONGEST_FIRST if p in args.only]
+    slots = min(args.jobs, len(presets))
+    workers = args.jobs // slots
+    launcher = ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={workers}"] if workers > 1 else []
+    commands = {p: [_kt("kt-run"), "-m", f"experiment={p}", *launcher,
+                    f"hydra.sweep.dir={out / 'runs' / p}"] for p in presets}
+    seconds, failure = run_presets(commands, slots, env)
+    if failure:
+        print(f"reproduce: {failure}; its jobs' logs are in {out / 'runs'}", file=sys.stderr)
+        return 1
     command = [_kt("kt-plot"), str(out / "runs"), "--out", str(out)]
     print("$", " ".join(command), flush=True)
     result = subprocess.run(command, env=env)
     total = time.perf_counter() - started
-    print(f"reproduce: {total:.1f} s wall in all ({', '.join(f'{p} {s:.0f} s' for p, s in timings)}); "
-          f"figures in {out / 'figures'}, report {out / 'report.md'}")
+    print(f"reproduce: {total:.1f} s wall in all ({', '.join(f'{p} {seconds[p]:.0f} s' for p in presets)}; "
+          f"{slots} at once); figures in {out / 'figures'}, report {out / 'report.md'}")
     return result.returncode
 
 

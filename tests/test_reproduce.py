@@ -1,0 +1,46 @@
+"""scripts/reproduce.py: presets side by side, and what a failed preset stops."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reproduce.py"
+
+
+@pytest.fixture(scope="module")
+def reproduce():
+    spec = importlib.util.spec_from_file_location("reproduce_script", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _python(code: str) -> list[str]:
+    return [sys.executable, "-c", code]
+
+
+def test_presets_run_side_by_side_and_all_finish(reproduce, tmp_path):
+    marks = {name: tmp_path / name for name in "abc"}
+    commands = {name: _python(f"import time, pathlib; time.sleep(0.3); pathlib.Path({str(path)!r}).touch()")
+                for name, path in marks.items()}
+    seconds, failure = reproduce.run_presets(commands, slots=3)
+    assert failure is None and set(seconds) == set("abc") and all(p.exists() for p in marks.values())
+
+
+def test_a_failed_preset_stops_the_queue_and_lets_the_running_one_finish(reproduce, tmp_path):
+    done, late = tmp_path / "done", tmp_path / "late"
+    commands = {
+        "fails": _python("raise SystemExit(3)"),
+        "running": _python(f"import time, pathlib; time.sleep(1.0); pathlib.Path({str(done)!r}).touch()"),
+        "queued": _python(f"import pathlib; pathlib.Path({str(late)!r}).touch()"),
+    }
+    seconds, failure = reproduce.run_presets(commands, slots=2)
+    assert failure == "fails failed (exit 3)"
+    assert done.exists() and "running" in seconds  # its jobs are kept
+    assert not late.exists() and "queued" not in seconds  # nothing starts after a failure
+
+
+def test_every_preset_is_scheduled_once(reproduce):
+    assert sorted(reproduce.LONGEST_FIRST) == sorted(reproduce.PRESETS)
