@@ -52,7 +52,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from kt.numba_cache import lock_index
 from kt.threads import split_rows
+
+lock_index()  # before any kernel is compiled or loaded (kt/numba_cache.py says why)
 
 # Points a leaf holds before it splits, and slots per block. Larger leaves mean fewer levels to
 # walk; on the bench's step sweep 24 to 48 time alike at 10^6 samples and 12 is slower.

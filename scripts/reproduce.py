@@ -12,11 +12,6 @@ launcher with ``--jobs // presets at once`` workers when there are more CPUs tha
 a preset's jobs compute for less than 0.1 s, so a joblib pool per preset (its start-up, each
 worker's imports, the pickling of every job) cost more than it gave on 2 CPUs; one process per
 preset also lets every job of a preset reuse the seed's memoised domain-map fit.
-
-First, one process compiles kt's numba kernels (a few seconds when they are cached, about 40 s on
-a fresh install): kt-runs running side by side would otherwise compile them at the same time,
-and numba's cache index is not safe when two processes save different signatures of one function
-together.
 """
 
 from __future__ import annotations
@@ -38,26 +33,6 @@ LONGEST_FIRST = ("negative_transfer", "fig5", "fig3b", "fig3a", "fig4", "fig4_un
 def _kt(command: str) -> str:
     local = Path(sys.executable).with_name(command)
     return str(local) if local.exists() else (shutil.which(command) or command)
-
-
-def compile_kernels() -> None:
-    """Run two short experiments that between them compile every numba kernel the presets use:
-    a two-link LPA transfer (exploration, insertion, fresh and incremental evaluation) and a
-    three-link run that forgets (the k-d tree over three joints, retired neighbours)."""
-    import logging
-
-    from hydra import compose, initialize_config_module
-
-    import kt.cli  # noqa: F401 (registers the config schema)
-    from kt.config import settings_from_config
-    from kt.experiment import run
-
-    short = ["schedule.duration=300", "schedule.eval_every=60", "schedule.transfer_at=120"]
-    logging.getLogger("kt").setLevel(logging.ERROR)  # the short runs' map-fit warnings
-    with initialize_config_module(config_module="kt.conf", version_base="1.3"):
-        for overrides in ([], ["robot=three_link", "schedule=three_link", "transfer.forget_radius=0.05"]):
-            run(settings_from_config(compose("config", overrides + short)))
-    logging.getLogger("kt").setLevel(logging.NOTSET)
 
 
 def run_presets(commands: dict, slots: int, env=None, poll: float = 0.05) -> tuple[dict, str | None]:
@@ -97,8 +72,6 @@ def main(argv=None) -> int:
     out = Path(args.out)
     env = dict(os.environ, KT_NO_PROGRESS="1")
     started = time.perf_counter()
-    compile_kernels()
-    print(f"  kernels compiled or loaded: {time.perf_counter() - started:.1f} s", flush=True)
     presets = [p for p in LONGEST_FIRST if p in args.only]
     slots = min(args.jobs, len(presets))
     workers = args.jobs // slots
