@@ -25,8 +25,8 @@ import time
 from pathlib import Path
 
 PRESETS = ("fig3a", "fig3b", "fig4", "fig4_uniform", "fig5", "negative_transfer")
-# Longest first (one process each, on this 2-core machine: about 48, 34, 14, 12, 11 and 11 s),
-# so that the last preset to start is a short one.
+# Longest first (the times reproduce.py prints on this 2-core machine: about 43, 30, 13, 12, 11
+# and 11 s), so that the last preset to start is a short one.
 LONGEST_FIRST = ("negative_transfer", "fig5", "fig3b", "fig3a", "fig4", "fig4_uniform")
 
 
@@ -39,24 +39,31 @@ def run_presets(commands: dict, slots: int, env=None, poll: float = 0.05) -> tup
     """Run ``commands`` (preset -> argv, in order) with at most ``slots`` at once.
 
     Returns (preset -> seconds for those that succeeded, the first failure's message or None).
-    After a failure no preset starts; the running ones finish (their jobs are kept)."""
+    After a failure no preset starts; the running ones finish (their jobs are kept). On Ctrl-C the
+    running ones are stopped (results are written atomically: none is left half-written)."""
     queue, running, seconds, failure = list(commands), {}, {}, None
-    while running or (queue and failure is None):
-        while queue and failure is None and len(running) < slots:
-            preset = queue.pop(0)
-            print("$", " ".join(commands[preset]), flush=True)
-            running[preset] = (subprocess.Popen(commands[preset], env=env, stdout=subprocess.DEVNULL),
-                               time.perf_counter())
-        for preset, (process, started) in list(running.items()):
-            if process.poll() is None:
-                continue
-            del running[preset]
-            if process.returncode == 0:
-                seconds[preset] = time.perf_counter() - started
-                print(f"  {preset}: {seconds[preset]:.1f} s", flush=True)
-            elif failure is None:
-                failure = f"{preset} failed (exit {process.returncode})"
-        time.sleep(poll)
+    try:
+        while running or (queue and failure is None):
+            while queue and failure is None and len(running) < slots:
+                preset = queue.pop(0)
+                print("$", " ".join(commands[preset]), flush=True)
+                running[preset] = (subprocess.Popen(commands[preset], env=env, stdout=subprocess.DEVNULL),
+                                   time.perf_counter())
+            for preset, (process, started) in list(running.items()):
+                if process.poll() is None:
+                    continue
+                del running[preset]
+                if process.returncode == 0:
+                    seconds[preset] = time.perf_counter() - started
+                    print(f"  {preset}: {seconds[preset]:.1f} s", flush=True)
+                elif failure is None:
+                    failure = f"{preset} failed (exit {process.returncode})"
+            time.sleep(poll)
+    except KeyboardInterrupt:
+        for process, _ in running.values():
+            process.terminate()
+            process.wait()
+        raise
     return seconds, failure
 
 
@@ -78,7 +85,12 @@ def main(argv=None) -> int:
     launcher = ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={workers}"] if workers > 1 else []
     commands = {p: [_kt("kt-run"), "-m", f"experiment={p}", *launcher,
                     f"hydra.sweep.dir={out / 'runs' / p}"] for p in presets}
-    seconds, failure = run_presets(commands, slots, env)
+    try:
+        seconds, failure = run_presets(commands, slots, env)
+    except KeyboardInterrupt:
+        print("reproduce: interrupted; run it again to finish the rest (complete jobs are skipped)",
+              file=sys.stderr)
+        return 130
     if failure:
         print(f"reproduce: {failure}; its jobs' logs are in {out / 'runs'}", file=sys.stderr)
         return 1

@@ -44,3 +44,21 @@ def test_a_failed_preset_stops_the_queue_and_lets_the_running_one_finish(reprodu
 
 def test_every_preset_is_scheduled_once(reproduce):
     assert sorted(reproduce.LONGEST_FIRST) == sorted(reproduce.PRESETS)
+
+
+def test_ctrl_c_stops_the_running_presets(reproduce, monkeypatch):
+    started = []
+    popen = reproduce.subprocess.Popen
+
+    def recording_popen(*args, **kwargs):
+        started.append(popen(*args, **kwargs))
+        return started[-1]
+
+    def interrupt(seconds):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce.subprocess, "Popen", recording_popen)
+    monkeypatch.setattr(reproduce.time, "sleep", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce.run_presets({"long": _python("import time; time.sleep(60)")}, slots=1)
+    assert len(started) == 1 and started[0].returncode is not None  # stopped, not left running
