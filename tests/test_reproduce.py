@@ -1,6 +1,7 @@
 """scripts/reproduce.py: presets side by side, and what a failed preset stops."""
 
 import importlib.util
+import signal
 import sys
 from pathlib import Path
 
@@ -61,4 +62,4 @@ def test_ctrl_c_stops_the_running_presets(reproduce, monkeypatch):
     monkeypatch.setattr(reproduce.time, "sleep", interrupt)
     with pytest.raises(KeyboardInterrupt):
         reproduce.run_presets({"long": _python("import time; time.sleep(60)")}, slots=1)
-    assert len(started) == 1 and started[0].returncode is not None  # stopped, not left running
+    assert len(started) == 1 and started[0].returncode == -signal.SIGTERM  # stopped, not waited for
