@@ -70,7 +70,10 @@ def _locked(method, mode: int):
         except OSError:  # no cache folder yet (nothing to load) or a read-only one
             return method(self, *args, **kwargs)
         with handle:
-            fcntl.flock(handle, mode)  # released when the file closes
+            try:
+                fcntl.flock(handle, mode)  # released when the file closes
+            except OSError:  # a file system without locks (NFS mounted nolock): as numba alone
+                pass
             return method(self, *args, **kwargs)
 
     locked.__wrapped__ = method

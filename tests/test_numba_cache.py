@@ -48,3 +48,15 @@ def test_the_folder_under_numba_cache_dir_is_the_one_numba_uses(tmp_path):
     ours, numbas = done.stdout.split()
     assert ours == numbas and Path(ours).parent == tmp_path, done.stderr
     assert (Path(ours) / numba_cache.STAMP).exists()  # import kt checked it for stale kernels
+
+
+def test_a_file_system_without_locks_still_caches(tmp_path, monkeypatch):
+    from numba.core.caching import IndexDataCacheFile
+
+    def no_locks(handle, mode):
+        raise OSError(37, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    index = IndexDataCacheFile(str(tmp_path), "f-1.py311", ("stamp", 1))
+    index.save("key", b"machine code")
+    assert index.load("key") == b"machine code"
