@@ -103,8 +103,8 @@ def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np
     Why: the fit is deterministic (its seed is in ``params``) and sweeps repeat it. Conditions
     that differ only after the fit (a threshold, a filter, a weight, forgetting) replay the same
     samples for the same seed and transfer time: the 60 LPA jobs of ``experiment=fig5`` hold 10
-    distinct fits, those of ``negative_transfer`` 90 and 10, and the joblib launcher runs many
-    jobs in each worker process. The key is the exact bytes of both inputs and the parameters
+    distinct fits, those of ``negative_transfer`` 90 and 10, and a process runs many jobs
+    (``make reproduce`` all of a preset's, the joblib launcher many per worker). The key is the exact bytes of both inputs and the parameters
     (plain values only; anything else is fitted afresh), so a hit is the fit a fresh call would
     make; each caller gets its own copy.
     """
