@@ -28,6 +28,8 @@ MAX_EVALUATIONS = 1_000_000  # rows of one results.csv
 MAX_SAMPLES = 100_000_000  # samples one run may store: about 8 GB of model arrays
 MAX_K = 1000  # neighbours the inverse model averages; the evaluation keeps k per test point
 MAX_NEIGHBOURS = 50_000_000  # test points x explorer.k the evaluation keeps: about 0.8 GB
+MAX_LINKS = 12  # the goal region and the test points come from a joint grid of at most
+# kt.robots.GRID_POINTS positions: 3 values per joint for 12 joints, fewer would be no grid
 
 
 class ConfigError(ValueError):
@@ -61,7 +63,9 @@ class ArmConfig:
     joint_limits: List[Any] = field(default_factory=lambda: [[-1.5707963267948966, 0.0], [0.4, 2.9]])
 
     def validate(self, key: str) -> None:
-        _check(len(self.lengths) >= 1, f"{key}.lengths", self.lengths, "give at least one link length")
+        _check(1 <= len(self.lengths) <= MAX_LINKS, f"{key}.lengths", self.lengths,
+               f"give 1 to {MAX_LINKS} link lengths (kt draws goals and test points from a grid over "
+               f"the joints, too coarse beyond {MAX_LINKS} joints)")
         for i, length in enumerate(self.lengths):
             _positive(f"{key}.lengths[{i}]", length)
         _check(len(self.joint_limits) == len(self.lengths), f"{key}.joint_limits", self.joint_limits,
@@ -260,10 +264,10 @@ class Settings:
     def _check_evaluation_size(self) -> None:
         """The evaluation keeps k neighbours (16 bytes each) for every test point: a fine
         ``evaluation.spacing`` with a large ``explorer.k`` would die allocating gigabytes."""
-        from kt.evaluate import evaluation_points, grid_per_joint
+        from kt.evaluate import evaluation_points, evaluation_grid_per_joint
 
         k, joints = self.explorer.k, len(self.robot.target.lengths)
-        if k * grid_per_joint(joints) ** joints <= MAX_NEIGHBOURS:
+        if k * evaluation_grid_per_joint(joints) ** joints <= MAX_NEIGHBOURS:
             return  # no spacing gives more test points than the joint grid has positions
         n = len(evaluation_points(self.robot.pair().target, self.evaluation.spacing))
         _check(n * k <= MAX_NEIGHBOURS, "evaluation.spacing", self.evaluation.spacing,

@@ -18,7 +18,7 @@ from numba import njit
 
 from kt import kdtree
 from kt.models import NearestNeighbourInverse, weighted_commands
-from kt.robots import PlanarArm, planar_forward_one
+from kt.robots import PlanarArm, grid_per_joint, planar_forward_one
 from kt.threads import split_rows
 
 
@@ -35,17 +35,17 @@ def _evaluation_points(arm: PlanarArm, spacing: float, per_joint: int) -> np.nda
     return points
 
 
-def grid_per_joint(n_joints: int) -> int:
+def evaluation_grid_per_joint(n_joints: int) -> int:
     """Joint values per joint of the grid the test points come from (at most one test point per
-    grid position, whatever the spacing)."""
-    return {1: 4000, 2: 400, 3: 80}.get(n_joints, 24)
+    grid position, whatever the spacing; fewer values for many joints: ``kt.robots.GRID_POINTS``)."""
+    return grid_per_joint({1: 4000, 2: 400, 3: 80}.get(n_joints, 24), n_joints)
 
 
 def evaluation_points(arm: PlanarArm, spacing: float = 0.02, per_joint: int | None = None) -> np.ndarray:
     """Evenly spread reachable positions (n, 2) of ``arm``, one per ``spacing``-metre cell."""
     if not spacing > 0:
         raise ValueError(f"evaluation spacing must be > 0 metres, got {spacing!r}")
-    per_joint = per_joint or grid_per_joint(arm.n_joints)
+    per_joint = per_joint or evaluation_grid_per_joint(arm.n_joints)
     return _evaluation_points(arm, float(spacing), int(per_joint))
 
 

@@ -19,7 +19,7 @@ from numba import njit
 
 from kt import kdtree
 from kt.models import OWN, NearestNeighbourInverse, weighted_commands
-from kt.robots import PlanarArm, planar_forward_one
+from kt.robots import PlanarArm, grid_per_joint, planar_forward_one
 
 GOAL_REGIONS = ("box", "workspace")
 MAX_CHUNK = 1 << 16  # steps per compiled call: bounds the node space reserved ahead
@@ -57,6 +57,9 @@ class Stream:
 class GoalRegion:
     """Where goals are drawn: the bounding box of the reachable positions, or the reachable set.
 
+    The reachable positions are the forward kinematics of a regular joint grid (fewer values per
+    joint for many joints: ``kt.robots.grid_per_joint``).
+
     ``workspace`` rasterises the reachable positions (forward kinematics of a joint grid) into
     square cells of ``cell`` metres and draws a cell uniformly, then a point uniformly inside it.
     """
@@ -65,7 +68,7 @@ class GoalRegion:
         if kind not in GOAL_REGIONS:
             raise ValueError(f"goal_region must be one of {GOAL_REGIONS}, got {kind!r}")
         self.kind, self.cell = kind, cell
-        per_joint = per_joint or {1: 2000, 2: 300}.get(arm.n_joints, 64)
+        per_joint = per_joint or grid_per_joint({1: 2000, 2: 300}.get(arm.n_joints, 64), arm.n_joints)
         reachable = arm.forward(arm.joint_grid(per_joint))
         self.low = reachable.min(axis=0)
         self.high = reachable.max(axis=0)

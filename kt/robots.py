@@ -19,6 +19,20 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+# The most positions one of kt's joint grids holds (the goal region's and the test points'; about
+# 2.1 million, ~100 MB while they pass through the kinematics). The paper's arms stay well below;
+# a grid of 64 values per joint would be 10^9 positions (40 GB) for five joints.
+GRID_POINTS = 1 << 21
+
+
+def grid_per_joint(preferred: int, n_joints: int) -> int:
+    """``preferred`` values per joint, or fewer (at least 2) so that a grid over ``n_joints``
+    joints holds at most ``GRID_POINTS`` positions."""
+    per_joint = int(preferred)
+    while per_joint > 2 and per_joint ** n_joints > GRID_POINTS:
+        per_joint -= 1
+    return per_joint
+
 
 @dataclass(frozen=True)
 class PlanarArm:
@@ -88,10 +102,17 @@ class PlanarArm:
         return rng.uniform(limits[:, 0], limits[:, 1], size=(n, self.n_joints))
 
     def joint_grid(self, per_joint: int) -> np.ndarray:
-        """A regular grid over the joint limits, ``per_joint`` values per joint: (per_joint**d, d)."""
-        axes = [np.linspace(lo, hi, per_joint) for lo, hi in self.joint_limits]
-        mesh = np.meshgrid(*axes, indexing="ij")
-        return np.stack([m.reshape(-1) for m in mesh], axis=1)
+        """A regular grid over the joint limits, ``per_joint`` values per joint: (per_joint**d, d),
+        the last joint varying fastest (``np.meshgrid(..., indexing="ij")`` order), written
+        straight into its array (meshgrid's copies would hold it twice over)."""
+        d = self.n_joints
+        grid = np.empty((per_joint ** d, d))
+        cube = grid.reshape((per_joint,) * d + (d,))  # a view: grid is contiguous
+        for j, (lo, hi) in enumerate(self.joint_limits):
+            shape = [1] * d
+            shape[j] = per_joint
+            cube[..., j] = np.linspace(lo, hi, per_joint).reshape(shape)
+        return grid
 
 
 @njit(cache=True, inline="always")

@@ -130,6 +130,17 @@ def test_three_link_robots_run(settings_for):
     assert_no_nan(rows)
 
 
+def test_a_five_link_arm_runs(settings_for):
+    """Five joints: the goal region's grid of 64 values per joint would be 2^30 positions (a
+    MemoryError for 8 GiB, then 40 GB); kt's grids stay within kt.robots.GRID_POINTS."""
+    arm = [f"robot.{side}.{key}={value}" for side in ("source", "target") for key, value in (
+        ("lengths", "[0.3,0.3,0.2,0.1,0.1]"),
+        ("joint_limits", "[[-1.57,1.57],[0,1.57],[-1.57,1.57],[-1.57,1.57],[-1.57,1.57]]"))]
+    rows = quiet_run(settings_for(*SMALL, "transfer=pa", *arm))
+    assert rows[-1]["n_transferred"] > 0 and rows[-1]["reaching_rate"] > 0
+    assert_no_nan(rows)
+
+
 # ----------------------------------------------------------------------------- determinism
 def test_the_same_seed_gives_identical_bytes(tmp_path, settings_for, lpa_rows):
     again = quiet_run(settings_for(*SMALL))

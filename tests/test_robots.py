@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from kt.robots import PlanarArm, RobotPair, load_pair, planar_forward_one
+from kt.robots import GRID_POINTS, PlanarArm, RobotPair, grid_per_joint, load_pair, planar_forward_one
 
 HALF_PI = math.pi / 2
 TWO_LINK_LIMITS = [[-HALF_PI, 0.0], [0.4, 2.9]]
@@ -145,3 +145,21 @@ def test_robot_pair_needs_matching_joint_counts():
     three = PlanarArm([0.5, 0.25, 0.5], [[-1.0, 1.0]] * 3)
     with pytest.raises(ValueError, match="source has 3 joints, target has 2"):
         RobotPair("mixed", three, two)
+
+
+# ----------------------------------------------------------------------------- joint grids
+@pytest.mark.parametrize("d, per_joint", [(1, 7), (2, 5), (3, 4), (4, 3)])
+def test_joint_grid_is_meshgrid_order_with_the_limits_included(d, per_joint):
+    arm = PlanarArm([0.3] * d, [[-1.0 - j, 0.5 + j] for j in range(d)])
+    axes = [np.linspace(-1.0 - j, 0.5 + j, per_joint) for j in range(d)]
+    expected = np.stack([m.reshape(-1) for m in np.meshgrid(*axes, indexing="ij")], axis=1)
+    np.testing.assert_array_equal(arm.joint_grid(per_joint), expected)
+
+
+def test_grid_per_joint_keeps_the_paper_arms_grids_and_caps_many_joints():
+    # The paper's arms (two and three joints) keep their grids: their results do not change.
+    assert [grid_per_joint(p, d) for p, d in [(300, 2), (400, 2), (64, 3), (80, 3)]] == [300, 400, 64, 80]
+    for d in range(4, 13):
+        per_joint = grid_per_joint(64, d)
+        assert per_joint ** d <= GRID_POINTS < (per_joint + 1) ** d  # the finest grid that fits
+    assert grid_per_joint(64, 5) == 18  # 64 per joint would be 2^30 positions (40 GB) for five joints
