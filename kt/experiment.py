@@ -221,12 +221,30 @@ def _row(settings: Settings, when: float, errors: np.ndarray, model, outcome) ->
     }
 
 
+def _warn_if_renamed_arms(pair) -> None:
+    """Arms of one's own under a packaged robot's name (lengths overridden, ``robot.name`` left as
+    it was) would be pooled with that robot's runs: results.csv names the pair, and kt-plot
+    averages the runs of one (experiment, robot, label)."""
+    from kt.robots import config_options, load_pair
+
+    if pair.name not in config_options("robot"):
+        return
+    packaged = load_pair(pair.name)
+    changed = [side for side in ("source", "target") if getattr(pair, side) != getattr(packaged, side)]
+    if changed:
+        log.warning("robot.name=%s but robot.%s differ%s from conf/robot/%s.yaml: results.csv will "
+                    "call these arms %s and kt-plot pools their runs with that pair's; set robot.name "
+                    "to a name of your own", pair.name, " and robot.".join(changed),
+                    "" if len(changed) > 1 else "s", pair.name, pair.name)
+
+
 def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns)."""
     unused = settings.transfer.unused_options()
     if unused:  # a sweep like transfer=none,lpa with a threshold: the scratch job ignores it
         log.warning("transfer=none transfers nothing, so %s has no effect", ", ".join(unused))
     pair = settings.robot.pair()
+    _warn_if_renamed_arms(pair)
     target = pair.target
     explorer_rng, transfer_rng = np.random.default_rng(np.random.SeedSequence(settings.seed)).spawn(2)
     cfg = settings.explorer

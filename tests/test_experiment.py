@@ -136,9 +136,29 @@ def test_a_five_link_arm_runs(settings_for):
     arm = [f"robot.{side}.{key}={value}" for side in ("source", "target") for key, value in (
         ("lengths", "[0.3,0.3,0.2,0.1,0.1]"),
         ("joint_limits", "[[-1.57,1.57],[0,1.57],[-1.57,1.57],[-1.57,1.57],[-1.57,1.57]]"))]
-    rows = quiet_run(settings_for(*SMALL, "transfer=pa", *arm))
+    rows = quiet_run(settings_for(*SMALL, "transfer=pa", "robot.name=five_link", *arm))
+    assert rows[-1]["robot"] == "five_link"
     assert rows[-1]["n_transferred"] > 0 and rows[-1]["reaching_rate"] > 0
     assert_no_nan(rows)
+
+
+def test_arms_of_ones_own_under_a_packaged_robots_name_are_named_in_a_warning(settings_for, caplog):
+    """kt-plot pools runs by (experiment, robot, label): other arms must not pass as two_link."""
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=none", "robot=three_link", "schedule=three_link"))
+        run(settings_for(*SMALL, "transfer=none", "robot.name=my_arm", "robot.target.lengths=[0.6,0.4]"))
+        assert not caplog.records
+        run(settings_for(*SMALL, "transfer=none", "robot.target.lengths=[0.6,0.4]"))
+        run(settings_for(*SMALL, "transfer=none", "robot.source.joint_limits=[[-1,0],[0.4,2.9]]",
+                         "robot.target.joint_limits=[[-1,0],[0.4,2.9]]"))
+    said = [r.getMessage() for r in caplog.records]
+    assert said == [
+        "robot.name=two_link but robot.target differs from conf/robot/two_link.yaml: results.csv "
+        "will call these arms two_link and kt-plot pools their runs with that pair's; set "
+        "robot.name to a name of your own",
+        "robot.name=two_link but robot.source and robot.target differ from conf/robot/two_link.yaml: "
+        "results.csv will call these arms two_link and kt-plot pools their runs with that pair's; "
+        "set robot.name to a name of your own"]
 
 
 # ----------------------------------------------------------------------------- determinism
