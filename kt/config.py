@@ -28,8 +28,8 @@ MAX_EVALUATIONS = 1_000_000  # rows of one results.csv
 MAX_SAMPLES = 100_000_000  # samples one run may store: about 8 GB of model arrays
 MAX_K = 1000  # neighbours the inverse model averages; the evaluation keeps k per test point
 MAX_NEIGHBOURS = 50_000_000  # test points x explorer.k the evaluation keeps: about 0.8 GB
-MAX_LINKS = 12  # the goal region and the test points come from a joint grid of at most
-# kt.robots.GRID_POINTS positions: 3 values per joint for 12 joints, fewer would be no grid
+MAX_LINKS = 13  # the goal region and the test points come from a joint grid of at most
+# kt.robots.GRID_POINTS positions: 3 values per joint up to 13 joints, 2 (the limits alone) beyond
 
 
 class ConfigError(ValueError):

@@ -1,13 +1,14 @@
 """Why a step at 10^6 samples costs more than at 10^3: the leaves an exact query must read.
 
-The k-d tree skips a subtree when the bound of its boxes exceeds the k-th distance found so far,
-which is never below the final k-th distance. So every leaf whose bound does not exceed the
-final k-th distance is read by any search that prunes by these boxes, whatever its order: those
-are the "must-read" leaves. This script explores the kt-run default model (the same settings as
-``make bench``) to each size and, for box goals within 1 cm of a stored sample (near) and
-farther (far), prints how many leaves must be read and how many samples lie less than 0.1 mm
-beyond the goal's k-th distance (how crowded the ball's edge is: goal babbling piles samples up
-on the workspace's edge, where the far goals' neighbours are).
+The k-d tree's search expands a node only while the node's bound (the distance to its boxes) is
+within the k-th distance found so far, which is never below the final k-th distance. So a leaf
+whose path from the root has every bound within the final k-th distance is read by this search,
+whatever order it visits nodes in: those are the "must-read" leaves (a lower bound on what it
+reads; it reads more while its k-th distance is still loose). This script explores the kt-run
+default model (the same settings as ``make bench``) to each size and, for box goals within 1 cm
+of a stored sample (near) and farther (far), prints how many leaves must be read and how many
+samples lie less than 0.1 mm beyond the goal's k-th distance (how crowded the ball's edge is:
+goal babbling piles samples up on the workspace's edge, where the far goals' neighbours are).
 
     python scripts/far_goals.py                       # two_link, 10^3 .. 10^6 samples
     python scripts/far_goals.py --arm three_link --sizes 1e3,1e5
@@ -29,18 +30,29 @@ from kt import kdtree
 
 @njit(cache=True)
 def must_read(tree, queries, kth_d2, counts):
-    """Per query: the non-empty leaves whose bound is within its k-th squared distance, and the
-    points they hold, into ``counts[:, 0]`` and ``counts[:, 1]``."""
-    nodes, split, state, dim = tree[3], tree[4], tree[5], len(tree[6])
+    """Per query: the non-empty leaves whose path from the root has every bound within its k-th
+    squared distance, and the points they hold, into ``counts[:, 0]`` and ``counts[:, 1]``."""
+    nodes, split, dim = tree[3], tree[4], len(tree[6])
+    stack = np.empty(kdtree.STACK_SIZE, dtype=np.int64)
     for r in range(queries.shape[0]):
         query = queries[r]
         slack = kdtree._slack(split, query, dim)
         x, y = kdtree._plane(query, dim)
-        for node in range(state[kdtree.N_NODES]):
-            if nodes[node, kdtree.LEFT] == -1 and nodes[node, kdtree.COUNT] > 0:
-                if kdtree._bound(split, node, query, x, y, slack, dim) <= kth_d2[r]:
-                    counts[r, 0] += 1
-                    counts[r, 1] += nodes[node, kdtree.COUNT]
+        stack[0] = 0
+        top = 1
+        while top > 0:
+            top -= 1
+            node = stack[top]
+            if kdtree._bound(split, node, query, x, y, slack, dim) > kth_d2[r]:
+                continue
+            left = nodes[node, kdtree.LEFT]
+            if left != -1:
+                stack[top] = left
+                stack[top + 1] = left + 1
+                top += 2
+            elif nodes[node, kdtree.COUNT] > 0:
+                counts[r, 0] += 1
+                counts[r, 1] += nodes[node, kdtree.COUNT]
 
 
 def crowding(model, queries, kth, margin):

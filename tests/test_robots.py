@@ -159,7 +159,21 @@ def test_joint_grid_is_meshgrid_order_with_the_limits_included(d, per_joint):
 def test_grid_per_joint_keeps_the_paper_arms_grids_and_caps_many_joints():
     # The paper's arms (two and three joints) keep their grids: their results do not change.
     assert [grid_per_joint(p, d) for p, d in [(300, 2), (400, 2), (64, 3), (80, 3)]] == [300, 400, 64, 80]
-    for d in range(4, 13):
+    for d in range(4, 14):
         per_joint = grid_per_joint(64, d)
         assert per_joint ** d <= GRID_POINTS < (per_joint + 1) ** d  # the finest grid that fits
     assert grid_per_joint(64, 5) == 18  # 64 per joint would be 2^30 positions (40 GB) for five joints
+    assert grid_per_joint(64, 13) == 3  # kt.config.MAX_LINKS: the most joints with 3 values each
+
+
+def test_the_paper_arms_draw_goals_and_place_test_points_from_their_grids_as_before():
+    """The grids of 300 / 64 values per joint (goal region) and 400 / 80 (test points) decide the
+    paper runs' goals and test points: pinned here, so a change of either shows."""
+    from kt.evaluate import evaluation_points
+    from kt.explore import GoalRegion
+
+    for name, goal_grid, test_points in (("two_link", 300, 2206), ("three_link", 64, 7369)):
+        arm = load_pair(name).target
+        region, explicit = GoalRegion(arm), GoalRegion(arm, per_joint=goal_grid)
+        np.testing.assert_array_equal([region.low, region.high], [explicit.low, explicit.high])
+        assert len(evaluation_points(arm)) == test_points
