@@ -413,7 +413,7 @@ def main(argv=None) -> int:
         except Exception as error:  # one broken figure must not cost the report
             _say(f"error: could not draw {stem}: {type(error).__name__}: {error}")
             failed += 1
-    text = report.build_report(frame, skipped=skipped, figures=written)
+    text = report.build_report(loaded, skipped=skipped, figures=written)
     try:
         _atomic_write(out / "report.md", lambda tmp: Path(tmp).write_text(text + "\n"), inputs)
     except _Refused as error:
@@ -422,7 +422,7 @@ def main(argv=None) -> int:
     except OSError as error:  # a folder named report.md, a read-only --out
         _say(f"error: cannot write {out / 'report.md'}: {error.strerror or error}")
         return 2
-    print(f"kt-plot: read {frame['source_file'].nunique()} results file(s), skipped "
+    print(f"kt-plot: read {loaded['source_file'].nunique()} results file(s), skipped "
           f"{len(skipped)}; wrote {len(written)} figure file(s) to {out / 'figures'} and "
           f"{out / 'report.md'}")
     return 1 if failed else 0

@@ -791,8 +791,7 @@ def experiment_table(frame, experiment, robot) -> str:
     return _md_table(header, rows)
 
 
-def _header(frame, skipped, notes) -> list[str]:
-    files = frame["source_file"].nunique()
+def _header(frame, files, skipped, notes) -> list[str]:
     lines = ["# kt results report", "",
              "Makondo & Rosman 2019, *Towards improving incremental learning of manipulator "
              "kinematics with inter-robot knowledge transfer*: reproduction by `kt`.", "",
@@ -825,10 +824,13 @@ def _header(frame, skipped, notes) -> list[str]:
 def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
     """The whole markdown report for the rows of every results file read.
 
-    ``skipped``: messages naming unusable files; ``figures``: figure file names to list.
+    ``skipped``: messages naming unusable files; ``figures``: figure file names to list. The
+    rows are taken as read (``prepare`` runs here): files repeating rows count as read, and the
+    report's notes name the repeats.
     """
+    files = frame["source_file"].nunique() if "source_file" in frame.columns else 1
     frame, notes = prepare(frame)
-    lines = _header(frame, list(skipped), notes)
+    lines = _header(frame, files, list(skipped), notes)
     lines += ["## Results per experiment", ""]
     for experiment, robot in experiments(frame):
         lines += [f"### {experiment} ({robot})", "", "Reaching rate within 0.01 m, "

@@ -144,6 +144,22 @@ def test_the_same_run_found_twice_counts_once(fig3_runs):
     assert report.paired_difference(prepared, "fig3b", "lpa@180", 180.0).n == 10
 
 
+def test_a_run_copied_into_two_folders_is_read_twice_plotted_once_and_named(fig3_runs, tmp_path):
+    """kt-plot's count and the report's are of the files read; the report names the repeats."""
+    import shutil
+
+    for folder in ("a", "b"):
+        shutil.copytree(fig3_runs / "fig3b" / "scratch", tmp_path / "runs" / folder)
+    out = io.StringIO()
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(out):
+        assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
+    assert out.getvalue().startswith("kt-plot: read 2 results file(s)")
+    text = (tmp_path / "out" / "report.md").read_text()
+    rows = len(load_all([fig3_runs / "fig3b" / "scratch"]))
+    assert f"Read 2 results file(s) with {rows} evaluation rows" in text
+    assert f"note: {rows} evaluation row(s) appear in more than one results file" in text
+
+
 def test_different_runs_under_one_label_are_named(fig3_runs):
     frame = load_all([fig3_runs])
     other = frame.assign(source_file=frame["source_file"] + ".other",
