@@ -209,7 +209,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
               "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
     _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
-                  meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3)})
+                  meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),
+                        "settings": settings.science()})
     last = rows[-1]
     log.info("%s seed %d: reaching rate %.3f at %g s (%.1f s wall) -> %s", settings.run_label,
              settings.seed, last["reaching_rate"], last["time"], seconds, results)

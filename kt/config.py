@@ -298,6 +298,28 @@ class Settings:
             label += f" {t.inverse_model}"
         return label
 
+    def science(self) -> dict:
+        """The settings that decide a run's curve, flat (``{"explorer.k": 3, ...}``): all but the
+        seed, the names (label, experiment, condition) and, in a run without transfer, the
+        transfer's options (they have no effect). results.json records them; kt-plot keeps runs
+        of one label apart when they differ."""
+        data = asdict(self)
+        for key in ("conditions", "seed", "label", "experiment", "condition"):
+            data.pop(key)
+        if self.transfer.method == "none":
+            data["transfer"] = {"method": "none"}
+        flat = {}
+
+        def walk(prefix: str, value) -> None:
+            if isinstance(value, dict):
+                for key, inner in value.items():
+                    walk(f"{prefix}{key}.", inner)
+            else:
+                flat[prefix[:-1]] = value
+
+        walk("", data)
+        return flat
+
     def config_hash(self) -> str:
         """A stable hash of everything that decides the results (not the label alone)."""
         data = asdict(self)

@@ -20,7 +20,7 @@ Conventions used by every number here:
 from __future__ import annotations
 
 import functools
-
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -105,6 +105,7 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     if "source_file" not in frame.columns:
         frame["source_file"] = "<memory>"
     notes = []
+    frame = _separate_configurations(frame, notes)
     frame = frame.sort_values("source_file", kind="stable")
     repeated = frame.duplicated(_KEY, keep="last")
     if repeated.any():
@@ -127,6 +128,42 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             )
         frame = frame[~repeated]
     return frame.sort_values(_KEY).reset_index(drop=True), notes
+
+
+def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
+    """Runs of one (experiment, robot, label) whose recorded settings differ (a sweep over a key
+    the label does not show, such as ``transfer.source_data`` or ``explorer.k``) get the keys
+    that differ appended to their label, so no curve averages two configurations. Only when
+    every file of the group recorded its settings (``results.json`` holds them since this was added)."""
+    if "settings" not in frame.columns:
+        return frame
+    files = frame.drop_duplicates("source_file")
+    renamed = {}
+    for (experiment, robot, label), group in files.groupby(["experiment", "robot", "label"]):
+        recorded = group["settings"].fillna("")
+        if (recorded == "").any() or recorded.nunique() < 2:
+            continue
+        parsed = {source: json.loads(text) for source, text in zip(group["source_file"], recorded)}
+        keys = sorted(set().union(*parsed.values()))
+        differing = [key for key in keys
+                     if len({json.dumps(p.get(key), sort_keys=True) for p in parsed.values()}) > 1]
+        for source, settings in parsed.items():
+            renamed[source] = " ".join([label] + [f"{key}={_setting(settings.get(key))}" for key in differing])
+        new = sorted(set(renamed[source] for source in parsed))
+        notes.append(f"{experiment} / {label} holds runs of {len(new)} configurations, which differ in "
+                     f"{', '.join(differing)}: kept apart as {'; '.join(new)}")
+    if renamed:
+        frame = frame.copy()
+        frame["label"] = [renamed.get(source, label) for source, label in zip(frame["source_file"], frame["label"])]
+    return frame
+
+
+def _setting(value) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, separators=(",", ":"))
 
 
 def _select(frame, experiment, robot=None, label=None) -> pd.DataFrame:

@@ -152,7 +152,19 @@ def read_results(path) -> pd.DataFrame:
             "(truncated or edited file)"
         )
     frame["source_file"] = str(path)
+    frame["settings"] = _recorded_settings(path)
     return frame
+
+
+def _recorded_settings(path: Path) -> str:
+    """The run's settings kt-run recorded in the results.json beside ``path`` (``Settings.science``),
+    as sorted JSON; "" when there are none (a file kt-run did not write, or an older kt)."""
+    try:
+        record = json.loads((path.parent / META_NAME).read_text())
+    except (OSError, ValueError):
+        return ""
+    settings = record.get("settings") if isinstance(record, dict) else None
+    return json.dumps(settings, sort_keys=True) if isinstance(settings, dict) else ""
 
 
 def _check_whole(path: Path, n_rows: int) -> None:

@@ -245,6 +245,8 @@ def test_a_run_from_another_directory_writes_only_its_run_directory(good_runs):
     assert sorted(p.name for p in run_dir.parent.iterdir()) == ["run"]
     assert (run_dir / RESULTS_NAME).is_file() and (run_dir / META_NAME).is_file()
     assert f"results: {run_dir / RESULTS_NAME}" in result.stdout
+    recorded = json.loads((run_dir / META_NAME).read_text())["settings"]  # kt-plot tells configs apart by it
+    assert recorded["transfer.method"] == "lpa" and recorded["schedule.duration"] == 60
     assert "Traceback" not in result.stdout + result.stderr
 
 

@@ -188,3 +188,14 @@ def test_config_hash_follows_what_decides_the_results(settings_for):
     assert base.config_hash() != settings_for("transfer=pa").config_hash()
     preset = settings_for("experiment=fig3a", "condition=pa@60")
     assert preset.config_hash() == settings_for("experiment=fig3a", "condition=pa@60").config_hash()
+
+
+def test_science_holds_what_decides_a_curve_and_not_the_names_or_the_seed(settings_for):
+    science = settings_for("seed=3", "label=mine", "transfer.source_data=uniform").science()
+    assert science["transfer.source_data"] == "uniform" and science["explorer.k"] == 3
+    assert science["robot.target.lengths"] == [0.7, 0.4]
+    assert not {"seed", "label", "experiment", "condition", "conditions"} & set(science)
+    assert science == settings_for("seed=4", "transfer.source_data=uniform").science()
+    # Without transfer its options have no effect: scratch runs of a threshold sweep are one curve.
+    assert (settings_for("transfer=none", "transfer.threshold=0.005").science()
+            == settings_for("transfer=none").science())

@@ -160,6 +160,31 @@ def test_a_run_copied_into_two_folders_is_read_twice_plotted_once_and_named(fig3
     assert f"note: {rows} evaluation row(s) appear in more than one results file" in text
 
 
+def test_runs_of_one_label_with_different_recorded_settings_are_kept_apart(tmp_path):
+    """A sweep over a key the label does not show (here transfer.source_data, with explorer.k
+    the same) must not average two configurations into one curve, whatever the seeds."""
+    science = {"transfer.source_data": "correspondence", "explorer.k": 3}
+    for seed, source_data in ((0, "correspondence"), (1, "correspondence"), (0, "uniform"), (1, "uniform")):
+        rate = (lambda t, s: 0.1) if source_data == "uniform" else (lambda t, s: 0.5)
+        write_results(tmp_path / source_data / str(seed), rows_for("custom", "lpa@180", seed, rate),
+                      meta={"settings": {**science, "transfer.source_data": source_data}})
+    write_results(tmp_path / "same" / "0", rows_for("custom", "pa@180", 0, scratch_rate),
+                  meta={"settings": science})
+    write_results(tmp_path / "same" / "1", rows_for("custom", "pa@180", 1, scratch_rate),
+                  meta={"settings": science})
+    prepared, notes = report.prepare(load_all([tmp_path]))
+    assert sorted(set(prepared["label"])) == [
+        "lpa@180 transfer.source_data=correspondence", "lpa@180 transfer.source_data=uniform", "pa@180"]
+    assert report.rate_at(prepared, "custom", "lpa@180 transfer.source_data=uniform", 1000.0)[:3] == (0.1, 0.0, 2)
+    assert notes == ["custom / lpa@180 holds runs of 2 configurations, which differ in "
+                     "transfer.source_data: kept apart as lpa@180 transfer.source_data=correspondence; "
+                     "lpa@180 transfer.source_data=uniform"]
+    assert report.prepare(prepared)[0]["label"].tolist() == prepared["label"].tolist()  # idempotent
+    # A file without recorded settings (hand-made, or an older kt) leaves its group as it is.
+    write_results(tmp_path / "uniform" / "2", rows_for("custom", "lpa@180", 2, lambda t, s: 0.1))
+    assert set(report.prepare(load_all([tmp_path]))[0]["label"]) == {"lpa@180", "pa@180"}
+
+
 def test_different_runs_under_one_label_are_named(fig3_runs):
     frame = load_all([fig3_runs])
     other = frame.assign(source_file=frame["source_file"] + ".other",
