@@ -208,11 +208,17 @@ class ScheduleConfig:
                    f"the transfer time must lie inside the run, 0 < transfer_at <= schedule.duration ({self.duration:g})")
 
     def evaluation_times(self) -> List[float]:
-        """Every multiple of eval_every from 0 through duration, and duration itself."""
+        """Every multiple of eval_every from 0 through duration, and duration itself.
+
+        Multiples are rounded to the nanosecond: ``3 * 0.7`` is 2.0999999999999996, which would
+        print as such and, with ``transfer_at=2.1``, evaluate the model before the transfer; the
+        last multiple within a nanosecond of the duration is the duration."""
         count = int(math.floor(self.duration / self.eval_every + 1e-9))
-        times = [i * self.eval_every for i in range(count + 1)]
+        times = [round(i * self.eval_every, 9) for i in range(count + 1)]
         if self.duration - times[-1] > 1e-9:
             times.append(self.duration)
+        else:
+            times[-1] = self.duration
         return times
 
 

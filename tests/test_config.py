@@ -170,6 +170,8 @@ def test_non_integer_counts_are_rejected_without_hydra(settings):
     (90.0, 60.0, [0.0, 60.0, 90.0]),
     (60.0, 1000.0, [0.0, 60.0]),
     (1.0, 0.25, [0.0, 0.25, 0.5, 0.75, 1.0]),
+    (4.9, 0.7, [0.0, 0.7, 1.4, 2.1, 2.8, 3.5, 4.2, 4.9]),  # 3 * 0.7 is 2.0999999999999996
+    (0.35, 0.1, [0.0, 0.1, 0.2, 0.3, 0.35]),  # 3 * 0.1 is 0.30000000000000004
 ])
 def test_evaluation_times_are_every_multiple_and_the_end(duration, every, expected):
     assert ScheduleConfig(duration, every, 30.0).evaluation_times() == expected

@@ -124,6 +124,15 @@ def test_a_transfer_from_the_fewest_correspondences_allowed(settings_for):
         assert_no_nan(rows)
 
 
+def test_an_evaluation_at_a_fractional_transfer_time_sees_the_transfer(settings_for):
+    """INTERFACE.md: an evaluation at the transfer time sees the model after the transfer, also
+    when the time is a multiple that floating point does not hit exactly (3 x 0.7 s)."""
+    rows = quiet_run(settings_for("explorer.rate=10", "schedule.duration=4.9", "schedule.eval_every=0.7",
+                                  "schedule.transfer_at=2.1", "transfer=pa"))
+    assert [row["time"] for row in rows] == [0.0, 0.7, 1.4, 2.1, 2.8, 3.5, 4.2, 4.9]
+    assert rows[2]["n_transferred"] == 0 and rows[3]["n_transferred"] > 0 and rows[3]["n_own"] == 21
+
+
 def test_three_link_robots_run(settings_for):
     rows = quiet_run(settings_for("robot=three_link", "schedule=three_link", *SMALL))
     assert rows[-1]["robot"] == "three_link" and rows[-1]["n_transferred"] > 0
