@@ -284,10 +284,11 @@ def curve_stats(frame, experiment, robot=None, column="reaching_rate") -> pd.Dat
 
 def rate_at(frame, experiment, label, time, robot=None, column="reaching_rate"):
     """``(mean, sd, n, actual_time)`` of ``column`` at the latest evaluation at or before
-    ``time``, or None when the label or the time is absent."""
+    ``time``, or None when the label or the time is absent, or ``time`` is past the label's last
+    evaluation (a shorter run has no value at the longer runs' end)."""
     rows = _select(frame, experiment, robot, label)
     actual = time_at_or_before(rows["time"].unique(), time) if len(rows) else None
-    if actual is None:
+    if actual is None or time > rows["time"].max() + _TOL:
         return None
     values = rows.loc[np.isclose(rows["time"], actual), column].dropna()
     if values.empty:
@@ -299,7 +300,7 @@ def paired_difference(
     frame, experiment, label, time, reference=REFERENCE, column="reaching_rate", robot=None
 ):
     """Paired-by-seed ``label - reference`` of ``column`` at the latest evaluation at or before
-    ``time`` that both conditions hold; None when either is absent.
+    ``time`` that both conditions hold; None when either is absent or ends before ``time``.
 
     Only seeds present in both conditions count (``n``); the standard error is
     ``s.d.(differences, ddof=1) / sqrt(n)``.
@@ -308,8 +309,9 @@ def paired_difference(
     own, ref = rows[rows["label"] == label], rows[rows["label"] == reference]
     if own.empty or ref.empty:
         return None
-    actual = time_at_or_before(np.intersect1d(own["time"].unique(), ref["time"].unique()), time)
-    if actual is None:
+    common = np.intersect1d(own["time"].unique(), ref["time"].unique())
+    actual = time_at_or_before(common, time)
+    if actual is None or time > common.max() + _TOL:  # past the end of either run
         return None
 
     def at(part):

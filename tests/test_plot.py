@@ -405,10 +405,28 @@ def test_a_report_that_cannot_be_written_is_one_line(fig3_runs, tmp_path, capsys
 
 def test_rate_at_gives_the_mean_and_the_sample_standard_deviation():
     frame = pd.DataFrame({"experiment": "fig3b", "robot": "two_link", "label": "scratch",
-                          "seed": [0, 1, 2], "time": 60.0, "reaching_rate": [0.1, 0.2, 0.3]})
-    mean, sd, n, when = report.rate_at(frame, "fig3b", "scratch", 90.0)
+                          "seed": [0, 1, 2] * 2, "time": [60.0] * 3 + [120.0] * 3,
+                          "reaching_rate": [0.1, 0.2, 0.3, 0.5, 0.5, 0.5]})
+    mean, sd, n, when = report.rate_at(frame, "fig3b", "scratch", 90.0)  # the latest at or before
     assert (n, when) == (3, 60.0)
     assert mean == pytest.approx(0.2) and sd == pytest.approx(0.1)  # ddof=1: sqrt(0.02 / 2)
+    assert report.rate_at(frame, "fig3b", "scratch", 120.0)[3] == 120.0
+    assert report.rate_at(frame, "fig3b", "scratch", 180.0) is None  # past the run's end
+
+
+def test_a_shorter_run_shows_no_value_at_the_longer_runs_end(tmp_path):
+    """A 500 s scratch run beside a 1000 s transfer run: its last value is not carried to 1000 s."""
+    short = [row for row in rows_for("custom", "scratch", 0, scratch_rate) if row["time"] <= 500]
+    write_results(tmp_path / "short", short)
+    write_results(tmp_path / "long", rows_for("custom", "lpa@180", 0, transfer_rate(180, 0.2, 0.2),
+                                              transfer="lpa", transfer_at=180.0))
+    frame, _ = report.prepare(load_all([tmp_path]))
+    assert report.rate_at(frame, "custom", "scratch", 1000.0) is None
+    assert report.paired_difference(frame, "custom", "lpa@180", 1000.0) is None
+    assert report.paired_difference(frame, "custom", "lpa@180", 480.0).n == 1
+    table = report.experiment_table(frame, "custom", "two_link")
+    scratch_row = next(line for line in table.splitlines() if line.startswith("| scratch "))
+    assert scratch_row.split("|")[-4].strip() == "—"  # the final (1000 s) column
 
 
 def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
