@@ -336,15 +336,24 @@ def _check_output_dir(args: list[str]) -> str | None:
     return None
 
 
-def _note_single_preset(args: list[str]) -> None:
-    """A preset's sweep needs -m: without it and without a condition, say what runs instead."""
+def _check_single_preset(args: list[str]) -> str | None:
+    """One sentence if a preset is named without -m and without a condition: its sweep would not
+    run, and the one job of the groups as composed would be tagged with the preset's name (and
+    drawn in its figure: ``experiment=fig3a`` alone is an LPA run in the PA figure)."""
     if any(a in ("-m", "--multirun") for a in args) or any(a.startswith("condition=") for a in args):
-        return
+        return None
+    from importlib.resources import files
+
+    from omegaconf import OmegaConf
+
     preset = next((a.split("=", 1)[1] for a in args if a.startswith("experiment=")), "null")
-    if preset not in ("", "null"):
-        print(f"kt-run: note: experiment={preset} carries a sweep of conditions and seeds; without "
-              "-m this is one job of the groups as composed (add -m to run the sweep, or "
-              "condition=NAME for one of its conditions)", file=sys.stderr)
+    path = files("kt.conf") / "experiment" / f"{preset}.yaml"
+    if preset in ("", "null") or not path.is_file():
+        return None  # no preset, or Hydra names the valid ones
+    conditions = OmegaConf.load(str(path)).get("conditions") or {}
+    return (f"experiment={preset} is not allowed without -m: it carries a sweep of conditions and "
+            f"seeds; run it with kt-run -m experiment={preset}, or one of its conditions with "
+            f"condition=NAME (valid: {', '.join(map(str, conditions))})")
 
 
 _LAUNCHER_EXTRAS = {"ray": "ray"}  # launcher configs whose plugin is an optional extra of kt
@@ -375,10 +384,10 @@ def _check_launcher(args: list[str]) -> str | None:
 def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
-    message = _check_overrides(args) or _check_launcher(args) or _check_output_dir(args)
+    message = (_check_overrides(args) or _check_launcher(args) or _check_output_dir(args)
+               or _check_single_preset(args))
     if message:
         _fail(message)
-    _note_single_preset(args)
     try:
         _hydra_entry()
     except KeyboardInterrupt:

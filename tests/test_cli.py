@@ -74,6 +74,8 @@ BAD = [
     Bad(("condition=unknown",), "condition", "unknown", "valid conditions"),
     Bad(("experiment=fig3a", "condition=unknown"), "condition", "unknown", "valid conditions",
         ("scratch", "pa@60", "pa@240")),
+    # Without -m a preset's sweep does not run; its one job was tagged fig3a and drawn in Fig. 3a.
+    Bad(("experiment=fig3a",), "experiment", "fig3a", "without -m", ("condition=NAME", "pa@60", "scratch")),
     # A misspelled key: Hydra printed a traceback for the first and added the second unread.
     Bad(("schedule.durations=500",), "schedule.durations", "schedule.durations",
         "not a config key", ("duration", "eval_every", "transfer_at")),
