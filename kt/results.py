@@ -53,6 +53,15 @@ NUMERIC_COLUMNS = (
     "reuse_fraction",
 )
 
+# What kt-run can write in each numeric column: a value outside is an edited or foreign file.
+_RANGES = (
+    ("seed", 0, math.inf), ("time", 0, math.inf), ("transfer_at", 0, math.inf),
+    ("threshold", 0, math.inf), ("reaching_rate", 0, 1), ("mean_error", 0, math.inf),
+    ("n_own", 0, math.inf), ("n_transferred", 0, math.inf), ("transfer_accuracy", 0, 1),
+    ("reuse_fraction", 0, 1),
+)
+
+
 class ResultsError(ValueError):
     """A results file is missing, truncated or does not follow the schema."""
 
@@ -144,6 +153,13 @@ def read_results(path) -> pd.DataFrame:
         if (converted.isna() & frame[column].notna()).any():
             raise ResultsError(f"{path}: column {column!r} holds values that are not numbers")
         frame[column] = converted
+    for column, low, high in _RANGES:
+        values = frame[column].dropna()
+        outside = values[(values < low) | (values > high)]
+        if not outside.empty:
+            allowed = f"[{low:g}, {high:g}]" if high < math.inf else f">= {low:g}"
+            raise ResultsError(f"{path}: column {column!r} holds {outside.iloc[0]:g}, outside {allowed} "
+                               "(kt-run never writes that: an edited file?)")
     required = ["label", "seed", "time", "reaching_rate", "mean_error"]
     incomplete = frame[required].isna().any(axis=1)
     if incomplete.any():

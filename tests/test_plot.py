@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import re
 import stat
 import warnings
 
@@ -322,6 +323,21 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     path.write_text(whole[:len(whole) - 8])  # the last row cut in the middle
     with pytest.raises(ResultsError, match=r"line 4 has \d+ fields, the header \d+"):
         read_results(path)
+
+
+@pytest.mark.parametrize("column, value, allowed", [
+    ("reaching_rate", 1.7, "outside [0, 1]"), ("reaching_rate", -0.3, "outside [0, 1]"),
+    ("mean_error", -0.01, "outside >= 0"), ("n_own", -5, "outside >= 0"),
+    ("transfer_accuracy", 1.2, "outside [0, 1]"),
+])
+def test_a_value_kt_run_never_writes_makes_the_file_unusable(tmp_path, column, value, allowed):
+    rows = rows_for("custom", "lpa@180", 0, scratch_rate, accuracy=0.9, reuse=1.0, transfer_at=180.0)
+    rows[-1][column] = value
+    write_results(tmp_path, rows)
+    from kt.results import ResultsError, read_results
+
+    with pytest.raises(ResultsError, match=f"column '{column}' holds {value:g}, {re.escape(allowed)}"):
+        read_results(tmp_path / "results.csv")
 
 
 def test_no_usable_file_exits_2(tmp_path, capsys):
