@@ -2,6 +2,9 @@
 # cluster, outputs blended by the responsibilities.
 method: lpa
 threshold: null
+# Source samples to transfer; null = as many as a scratch run of this schedule collects
+# (duration x rate): the experienced robot has explored as long as the new one will, so a
+# shorter schedule.duration also transfers less (set a number to keep it fixed).
 n_source: null
 source_data: correspondence
 # Split a cluster while its own correspondence RMSE exceeds c_min (z units: rad and m).
