@@ -147,16 +147,6 @@ class TransferConfig:
     inverse_model: str = "knn"
     mlp_epochs: int = 5
 
-    def unused_options(self) -> list[str]:
-        """``key=value`` of the options that act on transferred data (the threshold and issue 7's
-        remedies) set away from their defaults in a run that transfers nothing."""
-        if self.method != "none":
-            return []
-        defaults = TransferConfig()
-        return [f"transfer.{name}={getattr(self, name)!r}"
-                for name in ("threshold", "weight", "weight_decay", "forget_radius", "filter",
-                             "inverse_model") if getattr(self, name) != getattr(defaults, name)]
-
     def validate(self) -> None:
         _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
                f"valid transfer methods: {', '.join(TRANSFER_METHODS)}")
@@ -304,10 +294,57 @@ class Settings:
             label += f" {t.inverse_model}"
         return label
 
+    def _no_effect(self) -> list[tuple[list[str], str]]:
+        """The options that do nothing in this configuration: ``(dotted keys, why)`` groups."""
+        t, e = self.transfer, self.explorer
+        groups = []
+        if t.method == "none":  # the options that act on transferred data (the rest: science())
+            groups.append(([f"transfer.{name}" for name in ("threshold", "weight", "weight_decay",
+                                                             "forget_radius", "filter", "inverse_model")],
+                           "transfer=none transfers nothing"))
+        else:
+            if t.method == "pa":
+                groups.append(([f"transfer.{name}" for name in ("c_min", "n_min", "max_components",
+                                                                "n_restarts", "reg_covar")],
+                               "transfer=pa (they are LPA's options; PA fits one map)"))
+            if t.filter != "density":
+                groups.append((["transfer.filter_quantile"], f"transfer.filter={t.filter} (it is the "
+                               "density filter's)"))
+            if t.source_data != "correspondence":
+                groups.append((["transfer.source_spread"], f"transfer.source_data={t.source_data} "
+                               "(it spreads the source data around the correspondences)"))
+            if t.inverse_model != "mlp":
+                groups.append((["transfer.mlp_epochs"], f"transfer.inverse_model={t.inverse_model}"))
+        if e.goal_region != "workspace":
+            groups.append((["explorer.goal_cell"], f"explorer.goal_region={e.goal_region} (it is the "
+                           "workspace raster's cell)"))
+        return groups
+
+    def ineffective_options(self) -> list[str]:
+        """One sentence per group of options set away from their defaults where they do nothing
+        (a sweep's scratch job with the threshold of its transfer jobs; LPA's options under PA),
+        and for motor babbling that fills the whole run. kt-run logs them as warnings."""
+        defaults = {**{f"transfer.{k}": v for k, v in asdict(TransferConfig()).items()},
+                    **{f"explorer.{k}": v for k, v in asdict(ExplorerConfig()).items()}}
+        current = {**{f"transfer.{k}": v for k, v in asdict(self.transfer).items()},
+                   **{f"explorer.{k}": v for k, v in asdict(self.explorer).items()}}
+        said = []
+        for keys, why in self._no_effect():
+            changed = [f"{key}={current[key]!r}" for key in keys if current[key] != defaults[key]]
+            if changed:
+                verb = "has" if len(changed) == 1 else "have"
+                said.append(f"{', '.join(changed)} {verb} no effect with {why}" if not why.startswith("transfer=none")
+                            else f"{why}, so {', '.join(changed)} has no effect")
+        samples = round(self.schedule.duration * self.explorer.rate)
+        if self.explorer.motor_babbling >= samples:
+            said.append(f"explorer.motor_babbling={self.explorer.motor_babbling} covers the whole run "
+                        f"({samples} samples): every command is random, none comes from goal babbling")
+        return said
+
     def science(self) -> dict:
         """The settings that decide a run's curve, flat (``{"explorer.k": 3, ...}``): all but the
-        seed, the names (label, experiment, condition) and, in a run without transfer, the
-        transfer's options (they have no effect). results.json records them; kt-plot keeps runs
+        seed, the names (label, experiment, condition) and the options that do nothing here
+        (``_no_effect``: a run without transfer has only ``transfer.method``). results.json records them; kt-plot keeps runs
         of one label apart when they differ."""
         data = asdict(self)
         for key in ("conditions", "seed", "label", "experiment", "condition"):
@@ -324,6 +361,9 @@ class Settings:
                 flat[prefix[:-1]] = value
 
         walk("", data)
+        for keys, _ in self._no_effect():
+            for key in keys:
+                flat.pop(key, None)
         return flat
 
     def config_hash(self) -> str:

@@ -240,9 +240,8 @@ def _warn_if_renamed_arms(pair) -> None:
 
 def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns)."""
-    unused = settings.transfer.unused_options()
-    if unused:  # a sweep like transfer=none,lpa with a threshold: the scratch job ignores it
-        log.warning("transfer=none transfers nothing, so %s has no effect", ", ".join(unused))
+    for sentence in settings.ineffective_options():  # e.g. the scratch job of a threshold sweep
+        log.warning("%s", sentence)
     pair = settings.robot.pair()
     _warn_if_renamed_arms(pair)
     target = pair.target

@@ -448,6 +448,26 @@ def test_a_transfer_option_in_a_run_without_transfer_is_named_in_a_warning(setti
                     "transfer.weight=0.5 has no effect"]
 
 
+def test_options_that_do_nothing_in_a_run_are_named_in_warnings(settings_for, caplog):
+    """Options with no effect here (LPA's under PA, the density filter's without it, the
+    workspace raster's with box goals) and motor babbling that fills the run: one warning each."""
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=pa"))
+        assert not caplog.records
+        run(settings_for(*SMALL, "transfer=pa", "transfer.c_min=0.5", "transfer.max_components=3",
+                         "transfer.filter_quantile=0.3", "explorer.goal_cell=5",
+                         "explorer.motor_babbling=60"))
+    assert [r.getMessage() for r in caplog.records] == [
+        "transfer.c_min=0.5, transfer.max_components=3 have no effect with transfer=pa (they are "
+        "LPA's options; PA fits one map)",
+        "transfer.filter_quantile=0.3 has no effect with transfer.filter=none (it is the density "
+        "filter's)",
+        "explorer.goal_cell=5.0 has no effect with explorer.goal_region=box (it is the workspace "
+        "raster's cell)",
+        "explorer.motor_babbling=60 covers the whole run (60 samples): every command is random, none "
+        "comes from goal babbling"]
+
+
 def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(settings_for, caplog):
     """Legal but odd values run, and the log says what they do to the numbers."""
     with caplog.at_level("WARNING", logger="kt"):
