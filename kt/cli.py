@@ -20,7 +20,7 @@ from hydra.errors import CompactHydraException
 from omegaconf import DictConfig
 
 from kt.config import ConfigError, register_schemas, settings_from_config
-from kt.results import RESULTS_NAME, atomic_write_text, completed_config_hash, write_results
+from kt.results import RESULTS_NAME, atomic_write_text, completed_config_hash, results_text, write_results
 from kt.sweep import JOB_SKIPPED
 
 log = logging.getLogger("kt")
@@ -177,6 +177,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         _fail(str(error))
     config_hash = settings.config_hash()
     results = output_dir / RESULTS_NAME
+    suspect = None  # the bytes of a results.csv taken for this job's interrupted write
     if results.exists():
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
@@ -187,6 +188,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             log.warning("%s; it holds this configuration's results, so running again", damage)
         elif recorded is None and _interrupted_write_of(settings, results):
             log.warning("%s has no readable results.json (an interrupted write); running again", results)
+            suspect = results.read_bytes()
         elif recorded is None:
             _fail(f"{results} was not written by kt-run for this configuration (it has no "
                   "results.json); refusing to overwrite it (choose another hydra.run.dir / "
@@ -207,6 +209,13 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     if _file_state(results) != state_before:
         _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
               "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
+    if suspect is not None and suspect != results_text(rows).encode():
+        # Not this job's interrupted write after all (a copied file with the same label, seed and
+        # length): keep it beside the new results instead of overwriting it.
+        kept = results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}")
+        os.replace(results, kept)
+        log.warning("%s held other rows than this configuration gives, so it was not this job's "
+                    "interrupted write: kept as %s", results, kept.name)
     _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),

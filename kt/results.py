@@ -99,9 +99,8 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
-def write_results(directory, rows, config_hash: str = "", meta: dict | None = None) -> Path:
-    """Write ``rows`` (dicts with the schema's columns) atomically to ``directory/results.csv``."""
-    directory = Path(directory)
+def results_text(rows) -> str:
+    """The text of a results.csv holding ``rows`` (dicts with the schema's columns)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
@@ -110,9 +109,16 @@ def write_results(directory, rows, config_hash: str = "", meta: dict | None = No
         if missing:
             raise ResultsError(f"a results row lacks the columns {sorted(missing)}")
         writer.writerow([_format(row[c]) for c in COLUMNS])
+    return buffer.getvalue()
+
+
+def write_results(directory, rows, config_hash: str = "", meta: dict | None = None) -> Path:
+    """Write ``rows`` (dicts with the schema's columns) atomically to ``directory/results.csv``."""
+    directory = Path(directory)
+    text = results_text(rows)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / RESULTS_NAME
-    atomic_write_text(path, buffer.getvalue())
+    atomic_write_text(path, text)
     record = {"config_hash": config_hash, "rows": len(rows), **(meta or {})}
     atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
     return path

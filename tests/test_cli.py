@@ -419,3 +419,21 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         assert result.returncode == 2 and len(lines) == 1, lines
         assert lines[0] == f"kt-run: error: {message}"
         assert not (tmp_path / "sweep").exists()
+
+
+def test_a_copied_results_csv_taken_for_an_interrupted_write_is_kept_not_overwritten(tmp_path):
+    """A results.csv without results.json whose label, seed and length match is run again as an
+    interrupted write; when the new rows differ it was another configuration's: kept aside."""
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+    (uniform,) = run_driver([(tmp_path / "a", (*SMALL, "transfer.source_data=uniform"))])
+    assert uniform.returncode == 0, uniform.stderr
+    copied = (tmp_path / "a" / "run" / RESULTS_NAME).read_bytes()
+    (tmp_path / "b" / "run").mkdir()
+    (tmp_path / "b" / "run" / RESULTS_NAME).write_bytes(copied)  # no results.json beside it
+    (default,) = run_driver([(tmp_path / "b", SMALL)])
+    assert default.returncode == 0, default.stderr
+    kept = list((tmp_path / "b" / "run").glob(f"{RESULTS_NAME}.kept-*"))
+    assert len(kept) == 1 and kept[0].read_bytes() == copied
+    assert (tmp_path / "b" / "run" / RESULTS_NAME).read_bytes() != copied
+    assert "was not this job's interrupted write: kept as" in default.stdout + default.stderr
