@@ -27,6 +27,7 @@ invocation finished (skipped jobs are instant; start-up time is left out).
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import shutil
@@ -132,6 +133,9 @@ class SweepProgress(Callback):
         shutil.rmtree(ledger, ignore_errors=True)
         ledger.mkdir()
         self._ledger = str(ledger)
+        # Hydra skips on_multirun_end when a job failed (it raises the job's error first): the
+        # main process removes its ledger on its way out then.
+        atexit.register(shutil.rmtree, ledger, ignore_errors=True)
         try:
             self._total = count_sweep_jobs(config)
         except Exception as error:  # an expansion we cannot repeat: report counts only

@@ -193,6 +193,7 @@ def test_a_bad_value_fails_its_job_with_one_line_and_the_others_run(tmp_path):
         log = next(sweep.glob(f"*explorer.noise={value}*/kt-run.log")).read_text()
         assert f"explorer.noise={value}" in log and "failed: kt-run: error:" in log
     assert "sweep: 3/3 jobs done (2 failed)" in done.output
+    assert not list(sweep.glob(f"{LEDGER_PREFIX}*")), "a progress ledger was left behind"
 
 
 def test_joblib_matches_basic_and_draws_no_bars_in_workers(tmp_path, reference):
