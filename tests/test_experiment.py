@@ -481,3 +481,12 @@ def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(setting
     count = int(coarse.split(" leaves ")[1].split()[0])
     assert 1 <= count < 100 and f"steps of {100 / count:.0f} %" in coarse
     assert said[1].startswith("explorer.noise=3 is a standard deviation of 3 joint ranges")
+
+
+def test_a_spacing_finer_than_the_joint_grid_is_named_in_a_warning(settings_for, caplog):
+    """Below the grid's own resolution the test points stop being one per cell."""
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=none", "evaluation.spacing=0.0005"))
+    said = [r.getMessage() for r in caplog.records]
+    assert len(said) == 1 and said[0].startswith("evaluation.spacing=0.0005 m is finer than the joint "
+                                                 "grid the test points come from (160000 positions)")
