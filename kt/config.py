@@ -109,6 +109,11 @@ class ExplorerConfig:
     rate: float = 1.0
     motor_babbling: int = 10
 
+    def samples_by(self, seconds: float) -> int:
+        """Samples collected in ``seconds`` of exploration: one every 1/rate s, so
+        floor(seconds x rate) (a nanosecond's slack for products like 0.7 x 10)."""
+        return int(math.floor(seconds * self.rate + 1e-9))
+
     def validate(self) -> None:
         _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
         k_allowed = (f"it must be an integer from 1 to {MAX_K} (the model averages the commands of "
@@ -250,7 +255,7 @@ class Settings:
                f"{self.schedule.duration:g} s x explorer.rate {self.explorer.rate:g}/s is {samples:,.0f}")
         self._check_evaluation_size()
         if self.transfer.method != "none":
-            own = round(self.schedule.transfer_at * self.explorer.rate)
+            own = self.explorer.samples_by(self.schedule.transfer_at)
             needed = 2 * len(self.robot.target.lengths) + 3
             _check(own >= needed, "schedule.transfer_at", self.schedule.transfer_at,
                    f"transfer needs at least {needed} correspondences, and {self.schedule.transfer_at:g} s "
@@ -335,7 +340,7 @@ class Settings:
                 verb = "has" if len(changed) == 1 else "have"
                 said.append(f"{', '.join(changed)} {verb} no effect with {why}" if not why.startswith("transfer=none")
                             else f"{why}, so {', '.join(changed)} has no effect")
-        samples = round(self.schedule.duration * self.explorer.rate)
+        samples = self.explorer.samples_by(self.schedule.duration)
         if self.explorer.motor_babbling >= samples:
             said.append(f"explorer.motor_babbling={self.explorer.motor_babbling} covers the whole run "
                         f"({samples} samples): every command is random, none comes from goal babbling")

@@ -59,7 +59,7 @@ def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarr
     resampled around the correspondences' commands (a Gaussian of ``source_spread`` x joint range),
     where the map was learned.
     """
-    n = settings.transfer.n_source or round(settings.schedule.duration * settings.explorer.rate)
+    n = settings.transfer.n_source or settings.explorer.samples_by(settings.schedule.duration)
     source = pair.source
     if settings.transfer.source_data == "uniform":
         return source.sample_joints(n, rng)
@@ -272,7 +272,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
     started = _time.perf_counter()
 
     def explore_until(seconds: float) -> None:
-        explorer.explore(round(seconds * cfg.rate) - explorer.n_own)
+        explorer.explore(cfg.samples_by(seconds) - explorer.n_own)
 
     for when in settings.schedule.evaluation_times():
         if pending_transfer and settings.schedule.transfer_at <= when:

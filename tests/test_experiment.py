@@ -133,6 +133,14 @@ def test_an_evaluation_at_a_fractional_transfer_time_sees_the_transfer(settings_
     assert rows[2]["n_transferred"] == 0 and rows[3]["n_transferred"] > 0 and rows[3]["n_own"] == 21
 
 
+def test_a_fractional_rate_collects_one_sample_every_one_over_rate_seconds(settings_for):
+    """n_own at t is floor(t x rate): Python's round (half to even) gave 2, 3, 4, 6, 8, 9, 10
+    at 1-7 s for 1.5 samples per second."""
+    rows = quiet_run(settings_for("explorer.rate=1.5", "schedule.duration=7", "schedule.eval_every=1",
+                                  "transfer=none"))
+    assert [row["n_own"] for row in rows] == [0, 1, 3, 4, 6, 7, 9, 10]
+
+
 def test_three_link_robots_run(settings_for):
     rows = quiet_run(settings_for("robot=three_link", "schedule=three_link", *SMALL))
     assert rows[-1]["robot"] == "three_link" and rows[-1]["n_transferred"] > 0
