@@ -244,6 +244,9 @@ class Settings:
 
     def validate(self) -> "Settings":
         _check(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "it must be an integer >= 0")
+        _check(self.label != "scratch" or self.transfer.method == "none", "label", self.label,
+               f"scratch names the runs without transfer, the reference kt-plot compares every "
+               f"transfer with, and this run has transfer={self.transfer.method}")
         self.robot.validate()
         self.explorer.validate()
         self.transfer.validate()
