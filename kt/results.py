@@ -215,6 +215,9 @@ def find_results(directories) -> list[Path]:
     for directory in directories:
         directory = Path(directory)
         if directory.is_file():
+            if directory.suffix.lower() != ".csv":  # results.json beside it, a figure, ...
+                raise ResultsError(f"{directory}: not a results CSV (give a {RESULTS_NAME} or a "
+                                   "folder holding some)")
             found.append(directory)
         elif directory.is_dir():
             found.extend(sorted(directory.rglob(RESULTS_NAME)))

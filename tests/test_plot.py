@@ -340,6 +340,12 @@ def test_a_value_kt_run_never_writes_makes_the_file_unusable(tmp_path, column, v
         read_results(tmp_path / "results.csv")
 
 
+def test_a_file_that_is_no_csv_is_named_as_such(fig3_runs, capsys):
+    meta = next(fig3_runs.rglob("results.json"))
+    assert plot.main([str(meta), "--out", str(fig3_runs.parent / "json_out")]) == 2
+    assert f"{meta}: not a results CSV" in capsys.readouterr().err
+
+
 def test_no_usable_file_exits_2(tmp_path, capsys):
     bad = tmp_path / "runs" / "results.csv"
     bad.parent.mkdir()
