@@ -134,8 +134,8 @@ class SweepProgress(Callback):
         ledger.mkdir()
         self._ledger = str(ledger)
         # Hydra skips on_multirun_end when a job failed (it raises the job's error first): the
-        # main process removes its ledger on its way out then.
-        atexit.register(shutil.rmtree, ledger, ignore_errors=True)
+        # main process relays what is left and removes its ledger on its way out then.
+        atexit.register(self._at_exit, str(ledger))
         try:
             self._total = count_sweep_jobs(config)
         except Exception as error:  # an expansion we cannot repeat: report counts only
@@ -143,6 +143,10 @@ class SweepProgress(Callback):
             self._total = None
         self._started = time.monotonic()
         self._reported = 0
+        # submitit's jobs print into .submitit/<job id>/, not here: their failures are said here.
+        target = str(OmegaConf.select(config, "hydra.launcher._target_", default=""))
+        self._relay_failures = "submitit" in target
+        self._relayed: set = set()
         self._first_work = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -164,6 +168,11 @@ class SweepProgress(Callback):
             log.info(self._line(ran, skipped, failed))
         shutil.rmtree(self._ledger, ignore_errors=True)
         self._ledger = None
+
+    def _at_exit(self, ledger: str) -> None:
+        if self._ledger == ledger and getattr(self, "_relay_failures", False):
+            self._relay()
+        shutil.rmtree(ledger, ignore_errors=True)
 
     def _poll(self) -> None:
         assert self._stop is not None
@@ -196,9 +205,26 @@ class SweepProgress(Callback):
         with self._lock:
             ran, skipped, failed = self._counts()
             done = ran + skipped + failed
+            if getattr(self, "_relay_failures", False):
+                self._relay()
             if done > self._reported:
                 self._reported = done
                 log.info(self._line(ran, skipped, failed))
+
+    def _relay(self) -> None:
+        """Log the failure line each failed job left in its marker, once (submitit launchers)."""
+        try:
+            names = [n for n in os.listdir(self._ledger) if n.endswith(".failed") and n not in self._relayed]
+        except OSError:
+            return
+        for name in sorted(names):
+            self._relayed.add(name)
+            try:
+                text = Path(self._ledger, name).read_text().strip()
+            except OSError:
+                continue
+            if text:
+                log.error("%s", text)
 
     # ---- the process that runs the job --------------------------------------------------------
     def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
@@ -207,6 +233,7 @@ class SweepProgress(Callback):
         from hydra.core.utils import JobStatus
 
         num = OmegaConf.select(config, "hydra.job.num", default=None)
+        said = ""  # a failed job's line
         if job_return.status != JobStatus.COMPLETED:
             status = "failed"
             # Hydra prints the error of the first failed job only, at the end of the sweep: each
@@ -217,12 +244,18 @@ class SweepProgress(Callback):
                 overrides = " ".join(OmegaConf.select(config, "hydra.overrides.task", default=[]) or [])
                 text = str(error) if getattr(error, "__module__", "").startswith("kt.") \
                     else f"{type(error).__name__}: {error}"
-                log.error("sweep: job %s (%s) failed: %s", num, overrides, text)
+                said = f"sweep: job {num} ({overrides}) failed: {text}"
+                log.error("%s", said)
         else:
             status = "skipped" if job_return.return_value == JOB_SKIPPED else "ran"
         name = f"{num if num is not None else f'{os.getpid()}-{time.time_ns()}'}.{status}"
         try:
-            Path(self._ledger, name).touch()
+            if status == "failed":  # with its line, for the main process to relay (submitit)
+                draft = Path(self._ledger, f"{name}.{os.getpid()}.draft")
+                draft.write_text(said + "\n")
+                os.replace(draft, Path(self._ledger, name))
+            else:
+                Path(self._ledger, name).touch()
         except OSError as error:  # progress only: never fail a job over it
             log.debug("sweep: cannot mark job %s done (%s)", num, error)
         if os.getpid() == self._main_pid:

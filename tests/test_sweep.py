@@ -216,6 +216,18 @@ def test_submitit_local_sweep_of_four_jobs(tmp_path, reference):
 
 
 @pytest.mark.slow
+def test_submitit_local_failures_are_said_on_the_console(tmp_path):
+    """submitit's jobs print into .submitit/, not to the console: kt's main process relays each
+    failed job's line from the progress ledger."""
+    done = kt(tmp_path, tmp_path / "sweep", "seed=0", "explorer.noise=0.05,-1",
+              "hydra/launcher=submitit_local", check=False)
+    assert done.returncode != 0
+    assert re.search(r"sweep: job \d \(.*explorer\.noise=-1.*\) failed: kt-run: error: "
+                     r"explorer\.noise=-1(\.0)? is not allowed", done.output), done.output[-3000:]
+    assert not list((tmp_path / "sweep").glob(f"{LEDGER_PREFIX}*"))
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
                     reason='hydra-ray-launcher is not installed (pip install "kt[ray]")')
 def test_ray_sweep_of_four_jobs(tmp_path, reference):
