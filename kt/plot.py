@@ -422,6 +422,11 @@ def main(argv=None) -> int:
     except OSError as error:  # a folder named report.md, a read-only --out
         _say(f"error: cannot write {out / 'report.md'}: {error.strerror or error}")
         return 2
+    older = sorted(p.name for p in (out / "figures").glob("*") if p.suffix in (".png", ".pdf")
+                   and p.name not in written) if (out / "figures").is_dir() else []
+    if older:  # an earlier kt-plot's figures of other data would pass for this run's
+        _say(f"warning: {out / 'figures'} also holds {len(older)} figure file(s) this run did not "
+             f"write (an earlier kt-plot's?): {', '.join(older)}")
     print(f"kt-plot: read {loaded['source_file'].nunique()} results file(s), skipped "
           f"{len(skipped)}; wrote {len(written)} figure file(s) to {out / 'figures'} and "
           f"{out / 'report.md'}")

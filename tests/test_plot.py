@@ -340,6 +340,16 @@ def test_a_value_kt_run_never_writes_makes_the_file_unusable(tmp_path, column, v
         read_results(tmp_path / "results.csv")
 
 
+def test_figures_of_an_earlier_plot_in_the_same_folder_are_named(fig3_runs, tmp_path, capsys):
+    (tmp_path / "out" / "figures").mkdir(parents=True)
+    (tmp_path / "out" / "figures" / "fig4b.png").write_bytes(b"an earlier plot's")
+    assert plot.main([str(fig3_runs), "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert "also holds 1 figure file(s) this run did not write (an earlier kt-plot's?): fig4b.png" in err
+    assert plot.main([str(fig3_runs), "--out", str(tmp_path / "fresh")]) == 0
+    assert "did not write" not in capsys.readouterr().err
+
+
 def test_a_file_that_is_no_csv_is_named_as_such(fig3_runs, capsys):
     meta = next(fig3_runs.rglob("results.json"))
     assert plot.main([str(meta), "--out", str(fig3_runs.parent / "json_out")]) == 2
