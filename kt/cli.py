@@ -345,12 +345,17 @@ def _check_output_dir(args: list[str]) -> str | None:
     return None
 
 
+_NO_SINGLE_JOB = ("-m", "--multirun", "-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info",
+                  "-sc", "--shell-completion")
+
+
 def _check_single_preset(args: list[str]) -> str | None:
     """One sentence if a preset is named without -m and without a condition: its sweep would not
     run, and the one job of the groups as composed would be tagged with the preset's name (and
     drawn in its figure: ``experiment=fig3a`` alone is an LPA run in the PA figure)."""
-    if any(a in ("-m", "--multirun") for a in args) or any(a.startswith("condition=") for a in args):
-        return None
+    if any(a in _NO_SINGLE_JOB or a.startswith("condition=") or a.lower() == "hydra.mode=multirun"
+           for a in args):
+        return None  # a sweep, one condition, or no job at all (help, the composed config)
     from importlib.resources import files
 
     from omegaconf import OmegaConf

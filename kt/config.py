@@ -111,8 +111,9 @@ class ExplorerConfig:
 
     def samples_by(self, seconds: float) -> int:
         """Samples collected in ``seconds`` of exploration: one every 1/rate s, so
-        floor(seconds x rate) (a nanosecond's slack for products like 0.7 x 10)."""
-        return int(math.floor(seconds * self.rate + 1e-9))
+        floor(seconds x rate), with a millionth of a sample's slack for rounded times and
+        products like 0.7 x 10."""
+        return int(math.floor(seconds * self.rate + 1e-6))
 
     def validate(self) -> None:
         _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
@@ -352,13 +353,16 @@ class Settings:
     def science(self) -> dict:
         """The settings that decide a run's curve, flat (``{"explorer.k": 3, ...}``): all but the
         seed, the names (label, experiment, condition) and the options that do nothing here
-        (``_no_effect``: a run without transfer has only ``transfer.method``). results.json records them; kt-plot keeps runs
+        (``_no_effect``; a run without transfer has no transfer options, transfer time or
+        source robot). results.json records them; kt-plot keeps runs
         of one label apart when they differ."""
         data = asdict(self)
         for key in ("conditions", "seed", "label", "experiment", "condition"):
             data.pop(key)
-        if self.transfer.method == "none":
+        if self.transfer.method == "none":  # nothing is transferred: the source and when, unused
             data["transfer"] = {"method": "none"}
+            data["schedule"].pop("transfer_at")
+            data["robot"].pop("source")
         flat = {}
 
         def walk(prefix: str, value) -> None:

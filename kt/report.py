@@ -144,11 +144,15 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         if (recorded == "").any() or recorded.nunique() < 2:
             continue
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"], recorded)}
-        keys = sorted(set().union(*parsed.values()))
+        # Keys some files lack (an option that does nothing there, a field another kt version
+        # did not have) say nothing about a difference: only keys every file recorded count.
+        keys = sorted(set.intersection(*(set(p) for p in parsed.values())))
         differing = [key for key in keys
-                     if len({json.dumps(p.get(key), sort_keys=True) for p in parsed.values()}) > 1]
+                     if len({json.dumps(p[key], sort_keys=True) for p in parsed.values()}) > 1]
+        if not differing:
+            continue
         for source, settings in parsed.items():
-            renamed[source] = " ".join([label] + [f"{key}={_setting(settings.get(key))}" for key in differing])
+            renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in differing])
         new = sorted(set(renamed[source] for source in parsed))
         notes.append(f"{experiment} / {label} holds runs of {len(new)} configurations, which differ in "
                      f"{', '.join(differing)}: kept apart as {'; '.join(new)}")
@@ -159,8 +163,9 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
 
 
 def _setting(value) -> str:
+    """A value as a label shows it: short, but never two values alike (0.1234567 is not 0.123457)."""
     if isinstance(value, float):
-        return f"{value:g}"
+        return f"{value:g}" if float(f"{value:g}") == value else repr(value)
     if isinstance(value, str):
         return value
     return json.dumps(value, separators=(",", ":"))

@@ -437,3 +437,13 @@ def test_a_copied_results_csv_taken_for_an_interrupted_write_is_kept_not_overwri
     assert len(kept) == 1 and kept[0].read_bytes() == copied
     assert (tmp_path / "b" / "run" / RESULTS_NAME).read_bytes() != copied
     assert "was not this job's interrupted write: kept as" in default.stdout + default.stderr
+
+
+def test_a_preset_without_m_is_allowed_when_no_job_or_a_sweep_runs(tmp_path):
+    """The refusal of experiment=NAME alone is for one job: help, the composed config and
+    hydra.mode=MULTIRUN pass."""
+    cases = [(tmp_path, ("--cfg", "job", "experiment=fig3a")), (tmp_path, ("--help", "experiment=fig3a"))]
+    for result in run_driver(cases):
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert "not allowed without -m" not in result.stdout + result.stderr
+    assert not (tmp_path / "run").exists()

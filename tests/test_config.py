@@ -201,4 +201,8 @@ def test_science_holds_what_decides_a_curve_and_not_the_names_or_the_seed(settin
     assert science == settings_for("seed=4", "transfer.source_data=uniform").science()
     # Without transfer its options have no effect: scratch runs of a threshold sweep are one curve.
     assert (settings_for("transfer=none", "transfer.threshold=0.005").science()
-            == settings_for("transfer=none").science())
+            == settings_for("transfer=none").science()
+            == settings_for("transfer=none", "schedule.transfer_at=60").science()
+            == settings_for("transfer=none", "robot.source.lengths=[0.6,0.4]").science())
+    # Options that do nothing are left out: source_spread without correspondence source data.
+    assert "transfer.source_spread" not in settings_for("transfer.source_data=uniform").science()

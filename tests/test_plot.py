@@ -167,8 +167,13 @@ def test_runs_of_one_label_with_different_recorded_settings_are_kept_apart(tmp_p
     science = {"transfer.source_data": "correspondence", "explorer.k": 3}
     for seed, source_data in ((0, "correspondence"), (1, "correspondence"), (0, "uniform"), (1, "uniform")):
         rate = (lambda t, s: 0.1) if source_data == "uniform" else (lambda t, s: 0.5)
+        # As kt-run records them: source_spread does nothing with uniform source data, so only
+        # the correspondence runs have it; a key some files lack is no difference.
+        recorded = {**science, "transfer.source_data": source_data}
+        if source_data == "correspondence":
+            recorded["transfer.source_spread"] = 0.05
         write_results(tmp_path / source_data / str(seed), rows_for("custom", "lpa@180", seed, rate),
-                      meta={"settings": {**science, "transfer.source_data": source_data}})
+                      meta={"settings": recorded})
     write_results(tmp_path / "same" / "0", rows_for("custom", "pa@180", 0, scratch_rate),
                   meta={"settings": science})
     write_results(tmp_path / "same" / "1", rows_for("custom", "pa@180", 1, scratch_rate),
@@ -181,9 +186,21 @@ def test_runs_of_one_label_with_different_recorded_settings_are_kept_apart(tmp_p
                      "transfer.source_data: kept apart as lpa@180 transfer.source_data=correspondence; "
                      "lpa@180 transfer.source_data=uniform"]
     assert report.prepare(prepared)[0]["label"].tolist() == prepared["label"].tolist()  # idempotent
+    # A field only some files have (another kt version) splits nothing.
+    write_results(tmp_path / "same" / "2", rows_for("custom", "pa@180", 2, scratch_rate),
+                  meta={"settings": {**science, "a.new_field": 1}})
+    assert "pa@180" in set(report.prepare(load_all([tmp_path]))[0]["label"])
     # A file without recorded settings (hand-made, or an older kt) leaves its group as it is.
     write_results(tmp_path / "uniform" / "2", rows_for("custom", "lpa@180", 2, lambda t, s: 0.1))
     assert set(report.prepare(load_all([tmp_path]))[0]["label"]) == {"lpa@180", "pa@180"}
+
+
+def test_settings_that_differ_past_six_digits_still_get_two_labels(tmp_path):
+    for seed, noise in ((0, 0.1234567), (0, 0.1234568)):
+        write_results(tmp_path / str(noise), rows_for("custom", "lpa@180", seed, scratch_rate),
+                      meta={"settings": {"explorer.noise": noise}})
+    labels = set(report.prepare(load_all([tmp_path]))[0]["label"])
+    assert labels == {"lpa@180 explorer.noise=0.1234567", "lpa@180 explorer.noise=0.1234568"}
 
 
 def test_different_runs_under_one_label_are_named(fig3_runs):
