@@ -269,10 +269,10 @@ class Settings:
     def _check_evaluation_size(self) -> None:
         """The evaluation keeps k neighbours (16 bytes each) for every test point: a fine
         ``evaluation.spacing`` with a large ``explorer.k`` would die allocating gigabytes."""
-        from kt.evaluate import evaluation_points, evaluation_grid_per_joint
+        from kt.evaluate import evaluation_grid_positions, evaluation_points
 
         k, joints = self.explorer.k, len(self.robot.target.lengths)
-        if k * evaluation_grid_per_joint(joints) ** joints <= MAX_NEIGHBOURS:
+        if k * evaluation_grid_positions(joints) <= MAX_NEIGHBOURS:
             return  # no spacing gives more test points than the joint grid has positions
         n = len(evaluation_points(self.robot.pair().target, self.evaluation.spacing))
         _check(n * k <= MAX_NEIGHBOURS, "evaluation.spacing", self.evaluation.spacing,
@@ -304,29 +304,31 @@ class Settings:
         return label
 
     def _no_effect(self) -> list[tuple[list[str], str]]:
-        """The options that do nothing in this configuration: ``(dotted keys, why)`` groups."""
+        """The options that do nothing in this configuration: ``(dotted keys, sentence)`` groups,
+        the sentence a template of ``{options}`` (the changed ones) and ``{verb}`` (has/have)."""
         t, e = self.transfer, self.explorer
         groups = []
+        with_ = "{options} {verb} no effect with "  # the sentence of most groups begins so
         if t.method == "none":  # the options that act on transferred data (the rest: science())
             groups.append(([f"transfer.{name}" for name in ("threshold", "weight", "weight_decay",
                                                              "forget_radius", "filter", "inverse_model")],
-                           "transfer=none transfers nothing"))
+                           "transfer=none transfers nothing, so {options} has no effect"))
         else:
             if t.method == "pa":
                 groups.append(([f"transfer.{name}" for name in ("c_min", "n_min", "max_components",
                                                                 "n_restarts", "reg_covar")],
-                               "transfer=pa (they are LPA's options; PA fits one map)"))
+                               with_ + "transfer=pa (they are LPA's options; PA fits one map)"))
             if t.filter != "density":
-                groups.append((["transfer.filter_quantile"], f"transfer.filter={t.filter} (it is the "
-                               "density filter's)"))
+                groups.append((["transfer.filter_quantile"], with_ + f"transfer.filter={t.filter} (it "
+                               "is the density filter's)"))
             if t.source_data != "correspondence":
-                groups.append((["transfer.source_spread"], f"transfer.source_data={t.source_data} "
+                groups.append((["transfer.source_spread"], with_ + f"transfer.source_data={t.source_data} "
                                "(it spreads the source data around the correspondences)"))
             if t.inverse_model != "mlp":
-                groups.append((["transfer.mlp_epochs"], f"transfer.inverse_model={t.inverse_model}"))
+                groups.append((["transfer.mlp_epochs"], with_ + f"transfer.inverse_model={t.inverse_model}"))
         if e.goal_region != "workspace":
-            groups.append((["explorer.goal_cell"], f"explorer.goal_region={e.goal_region} (it is the "
-                           "workspace raster's cell)"))
+            groups.append((["explorer.goal_cell"], with_ + f"explorer.goal_region={e.goal_region} (it "
+                           "is the workspace raster's cell)"))
         return groups
 
     def ineffective_options(self) -> list[str]:
@@ -338,12 +340,11 @@ class Settings:
         current = {**{f"transfer.{k}": v for k, v in asdict(self.transfer).items()},
                    **{f"explorer.{k}": v for k, v in asdict(self.explorer).items()}}
         said = []
-        for keys, why in self._no_effect():
+        for keys, sentence in self._no_effect():
             changed = [f"{key}={current[key]!r}" for key in keys if current[key] != defaults[key]]
             if changed:
-                verb = "has" if len(changed) == 1 else "have"
-                said.append(f"{', '.join(changed)} {verb} no effect with {why}" if not why.startswith("transfer=none")
-                            else f"{why}, so {', '.join(changed)} has no effect")
+                said.append(sentence.format(options=", ".join(changed),
+                                            verb="has" if len(changed) == 1 else "have"))
         samples = self.explorer.samples_by(self.schedule.duration)
         if self.explorer.motor_babbling >= samples:
             said.append(f"explorer.motor_babbling={self.explorer.motor_babbling} covers the whole run "

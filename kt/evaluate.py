@@ -41,6 +41,11 @@ def evaluation_grid_per_joint(n_joints: int) -> int:
     return grid_per_joint({1: 4000, 2: 400, 3: 80}.get(n_joints, 24), n_joints)
 
 
+def evaluation_grid_positions(n_joints: int) -> int:
+    """Positions of that grid: no spacing gives more test points."""
+    return evaluation_grid_per_joint(n_joints) ** n_joints
+
+
 def evaluation_points(arm: PlanarArm, spacing: float = 0.02, per_joint: int | None = None) -> np.ndarray:
     """Evenly spread reachable positions (n, 2) of ``arm``, one per ``spacing``-metre cell."""
     if not spacing > 0:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kt.config import Settings
-from kt.evaluate import Evaluator, evaluation_grid_per_joint, evaluation_points, reaching_rate
+from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
 from kt.explore import Forgetting, GoalBabbling
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse
 from kt.robots import RobotPair
@@ -257,7 +257,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
         log.warning("evaluation.spacing=%g m leaves %d test point%s, so the reaching rate moves in "
                     "steps of %.0f %% (a smaller evaluation.spacing gives more)", settings.evaluation.spacing,
                     len(points), "" if len(points) == 1 else "s", 100 / len(points))
-    grid = evaluation_grid_per_joint(target.n_joints) ** target.n_joints
+    grid = evaluation_grid_positions(target.n_joints)
     if len(points) > grid // 2:  # most grid positions have a cell of their own
         log.warning("evaluation.spacing=%g m is finer than the joint grid the test points come from "
                     "(%d positions) can fill: %d test points, one per grid position rather than one "

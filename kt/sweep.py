@@ -116,6 +116,8 @@ class SweepProgress(Callback):
         self._lock: Optional[threading.Lock] = None
         self._stop: Optional[threading.Event] = None
         self._thread: Optional[threading.Thread] = None
+        self._relay_failures = False  # say failed jobs' lines from the ledger (submitit)
+        self._relayed: set = set()  # the failure markers already said
 
     # Workers receive a pickled copy: locks and threads stay behind.
     def __getstate__(self) -> dict:
@@ -146,7 +148,7 @@ class SweepProgress(Callback):
         # submitit's jobs print into .submitit/<job id>/, not here: their failures are said here.
         target = str(OmegaConf.select(config, "hydra.launcher._target_", default=""))
         self._relay_failures = "submitit" in target
-        self._relayed: set = set()
+        self._relayed = set()
         self._first_work = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -170,8 +172,9 @@ class SweepProgress(Callback):
         self._ledger = None
 
     def _at_exit(self, ledger: str) -> None:
-        if self._ledger == ledger and getattr(self, "_relay_failures", False):
-            self._relay()
+        if self._ledger == ledger and self._relay_failures and self._lock is not None:
+            with self._lock:  # the polling thread may still be relaying
+                self._relay()
         shutil.rmtree(ledger, ignore_errors=True)
 
     def _poll(self) -> None:
@@ -205,7 +208,7 @@ class SweepProgress(Callback):
         with self._lock:
             ran, skipped, failed = self._counts()
             done = ran + skipped + failed
-            if getattr(self, "_relay_failures", False):
+            if self._relay_failures:
                 self._relay()
             if done > self._reported:
                 self._reported = done
