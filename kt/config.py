@@ -137,7 +137,7 @@ class TransferConfig:
     method: str = "lpa"
     threshold: Optional[float] = None
     n_source: Optional[int] = None
-    source_data: str = "uniform"
+    source_data: str = "correspondence"
     source_spread: float = 0.05
     c_min: float = 0.001
     n_min: Optional[int] = None

@@ -5,6 +5,7 @@ the same through kt-run)."""
 from __future__ import annotations
 
 import re
+from dataclasses import asdict
 from importlib import resources
 
 import pytest
@@ -32,6 +33,14 @@ def test_defaults_are_the_documented_run(settings_for):
     assert settings.schedule.transfer_at == 180.0 and settings.seed == 0
     assert settings.run_label == "lpa@180"
     assert Settings().validate().seed == 0  # the schema's own defaults are valid too
+
+
+def test_schema_defaults_are_the_default_run(settings_for):
+    """A script building ``Settings()`` in Python runs what ``kt-run`` runs with no arguments
+    (the schema once said source_data=uniform where both transfer YAMLs say correspondence)."""
+    composed, schema = settings_for(), Settings()
+    for group in ("explorer", "transfer", "schedule"):
+        assert asdict(getattr(schema, group)) == asdict(getattr(composed, group)), group
 
 
 @pytest.mark.parametrize("robot", group_options("robot"))
