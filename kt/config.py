@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Dict, List, Optional
 
 from kt.robots import PlanarArm, RobotPair
@@ -176,7 +176,8 @@ class TransferConfig:
         if self.forget_radius is not None:
             _positive("transfer.forget_radius", self.forget_radius)
         _check(self.filter in FILTERS, "transfer.filter", self.filter, f"valid: {', '.join(FILTERS)}")
-        _check(self.filter == "none" or self.method == "lpa", "transfer.filter", self.filter,
+        # Under transfer=none the filter does nothing, and ineffective_options says so.
+        _check(self.filter == "none" or self.method in ("lpa", "none"), "transfer.filter", self.filter,
                "the density filter needs transfer=lpa (it uses LPA's mixture model)")
         _check(self.inverse_model in INVERSE_MODELS, "transfer.inverse_model", self.inverse_model,
                f"valid: {', '.join(INVERSE_MODELS)}")
@@ -309,10 +310,9 @@ class Settings:
         t, e = self.transfer, self.explorer
         groups = []
         with_ = "{options} {verb} no effect with "  # the sentence of most groups begins so
-        if t.method == "none":  # the options that act on transferred data (the rest: science())
-            groups.append(([f"transfer.{name}" for name in ("threshold", "weight", "weight_decay",
-                                                             "forget_radius", "filter", "inverse_model")],
-                           "transfer=none transfers nothing, so {options} has no effect"))
+        if t.method == "none":  # every transfer option (science() leaves them all out)
+            groups.append(([f"transfer.{f.name}" for f in fields(TransferConfig) if f.name != "method"],
+                           "transfer=none transfers nothing, so {options} {verb} no effect"))
         else:
             if t.method == "pa":
                 groups.append(([f"transfer.{name}" for name in ("c_min", "n_min", "max_components",

@@ -145,6 +145,12 @@ def test_each_bad_value_is_one_sentence_naming_key_value_and_what_is_allowed(
     assert re.search(allowed, message), message
 
 
+def test_the_density_filter_needs_lpa_but_not_in_a_run_without_transfer(settings_for):
+    with pytest.raises(ConfigError, match=r"transfer.filter='density'.*needs transfer=lpa"):
+        settings_for("transfer=pa", "transfer.filter=density")
+    assert settings_for("transfer=none", "transfer.filter=density").transfer.filter == "density"
+
+
 def test_transfer_time_is_not_checked_when_nothing_is_transferred(settings_for):
     settings = settings_for("transfer=none", "schedule.transfer_at=5000")
     assert settings.run_label == "scratch"
