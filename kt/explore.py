@@ -109,8 +109,7 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
     forgetting = f_radius > 0.0 and f_tree[5][kdtree.N_POINTS] > 0
     for s in range(goals.shape[0]):
         if since_transfer >= 0:
-            if decay_steps > 0:
-                group_weights[1] = max(weight0 * np.exp(-since_transfer / decay_steps), 1e-300)
+            _decay(group_weights, weight0, decay_steps, since_transfer)
             since_transfer += 1
         n = state[kdtree.N_POINTS]
         found[0] = kdtree.knn(tree, active, goals[s], k, stack_node, stack_bound, best_d2, best_i, 0)
@@ -132,7 +131,16 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
                 for j in range(count):
                     f_active[hits[j]] = 0
                     active[f_index[hits[j]]] = 0
+    if since_transfer >= 0:  # the weight at the end of these steps, where an evaluation may come
+        _decay(group_weights, weight0, decay_steps, since_transfer)
     return since_transfer
+
+
+@njit(cache=True, inline="always")
+def _decay(group_weights, weight0, decay_steps, since_transfer):
+    """The transferred samples' weight ``since_transfer`` steps after the transfer."""
+    if decay_steps > 0:
+        group_weights[1] = max(weight0 * np.exp(-since_transfer / decay_steps), 1e-300)
 
 
 class Forgetting:

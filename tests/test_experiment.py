@@ -209,6 +209,31 @@ def test_evaluation_points_cannot_be_changed_by_a_caller(settings_for):
     assert np.all(np.isfinite(points))
 
 
+def test_the_transferred_weight_is_w_exp_minus_t_over_t_at_every_evaluation():
+    """README: transferred samples weigh W exp(-t/T), t seconds after the transfer. At the end of
+    an interval the weight is that of its end (it once lagged one step behind), whichever way
+    exploration was cut; each step's query uses the weight at its own time."""
+    from kt.explore import GoalBabbling
+    from kt.models import TRANSFERRED, NearestNeighbourInverse
+    from kt.robots import load_pair
+
+    arm = load_pair("two_link").target
+    weights = []
+    for pieces in ([60], [1, 59], [30, 30]):
+        model = NearestNeighbourInverse(k=3, transfer_weight=0.5)
+        explorer = GoalBabbling.create(arm, model, np.random.default_rng(0))
+        explorer.explore(40)
+        q = arm.sample_joints(20, np.random.default_rng(1))
+        model.partial_fit(q, arm.forward(q), group=TRANSFERRED)
+        explorer.after_transfer(weight_decay_steps=100.0)
+        assert model.group_weights_[TRANSFERRED] == 0.5  # at the transfer itself
+        for steps in pieces:
+            explorer.explore(steps)
+        weights.append(model.group_weights_[TRANSFERRED])
+        np.testing.assert_allclose(model.group_weights_[TRANSFERRED], 0.5 * np.exp(-60 / 100), rtol=1e-14)
+    assert weights[0] == weights[1] == weights[2]
+
+
 def test_incremental_evaluation_equals_a_fresh_one_through_growth_retirement_and_reweighting():
     """The Evaluator folds new samples into cached neighbourhoods and re-executes only the test
     points whose neighbours changed; every answer must equal ``reaching_errors`` bit for bit."""
@@ -451,9 +476,15 @@ def test_a_transfer_option_in_a_run_without_transfer_is_named_in_a_warning(setti
     with caplog.at_level("WARNING", logger="kt"):
         run(settings_for(*SMALL, "transfer=none", "transfer.threshold=0.005", "transfer.weight=0.5"))
         run(settings_for(*SMALL, "transfer=none"))
-    said = [r.getMessage() for r in caplog.records if "has no effect" in r.getMessage()]
+        # Every transfer option, the density filter too (a sweep over transfer=none,lpa with it).
+        run(settings_for(*SMALL, "transfer=none", "transfer.filter=density", "transfer.c_min=0.01"))
+        run(settings_for(*SMALL, "transfer=none", "transfer.source_data=babbling"))
+    said = [r.getMessage() for r in caplog.records if "no effect" in r.getMessage()]
     assert said == ["transfer=none transfers nothing, so transfer.threshold=0.005, "
-                    "transfer.weight=0.5 has no effect"]
+                    "transfer.weight=0.5 have no effect",
+                    "transfer=none transfers nothing, so transfer.c_min=0.01, "
+                    "transfer.filter='density' have no effect",
+                    "transfer=none transfers nothing, so transfer.source_data='babbling' has no effect"]
 
 
 def test_options_that_do_nothing_in_a_run_are_named_in_warnings(settings_for, caplog):
