@@ -170,7 +170,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     from kt.experiment import run
 
     try:
-        settings = settings_from_config(cfg)
+        overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else ()
+        settings = settings_from_config(cfg, overrides)
     except ConfigError as error:
         if not _in_sweep():
             _discard_unused_run_dir(output_dir)

@@ -12,7 +12,7 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 from kt.robots import PlanarArm, RobotPair
 
@@ -393,8 +393,12 @@ def register_schemas() -> None:
     ConfigStore.instance().store(name="kt_schema", node=Settings)
 
 
-def settings_from_config(cfg) -> Settings:
-    """Composed config (DictConfig) -> validated ``Settings``; applies ``condition`` if set."""
+def settings_from_config(cfg, overrides: Sequence[str] = ()) -> Settings:
+    """Composed config (DictConfig) -> validated ``Settings``; applies ``condition`` if set.
+
+    ``overrides`` are the command line's (Hydra's task overrides): one that changes a key the
+    condition sets is refused, since the condition would silently win over it.
+    """
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
@@ -405,6 +409,7 @@ def settings_from_config(cfg) -> Settings:
             if name not in conditions:
                 valid = ", ".join(map(str, conditions)) or "none are defined (use an experiment preset)"
                 raise ConfigError(f"condition={name!r} is not allowed: valid conditions: {valid}")
+            _check_condition_overrides(cfg, name, OmegaConf.to_container(conditions[name]), overrides)
             cfg = OmegaConf.merge(cfg, conditions[name])
         settings = OmegaConf.to_object(cfg)
     except OmegaConfBaseException as error:
@@ -414,3 +419,30 @@ def settings_from_config(cfg) -> Settings:
     if not isinstance(settings, Settings):
         settings = Settings(**settings)
     return settings.validate()
+
+
+def _check_condition_overrides(cfg, name: str, condition: dict, overrides: Sequence[str]) -> None:
+    """Refuse an override that changes a key condition ``name`` sets (``schedule.transfer_at=100``
+    with ``condition=lpa@180``, ``transfer=pa`` with it): the run would be the condition's."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    fixed = {}
+
+    def walk(prefix: str, value) -> None:
+        if isinstance(value, dict):
+            for key, inner in value.items():
+                walk(f"{prefix}{key}.", inner)
+        else:
+            fixed[prefix[:-1]] = value
+
+    walk("", condition)
+    for override in OverridesParser.create().parse_overrides(list(overrides)):
+        key = override.key_or_group
+        for dotted, value in fixed.items():
+            if (dotted == key or dotted.startswith(key + ".")) and OmegaConf.select(cfg, dotted) != value:
+                raise ConfigError(
+                    f"{override.input_line} is not allowed with condition={name} of "
+                    f"experiment={cfg.get('experiment')}, which sets {dotted}={value!r}: a "
+                    "condition's own keys cannot be overridden (leave the override out, or run "
+                    "without the preset)")

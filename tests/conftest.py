@@ -83,4 +83,4 @@ def settings_for(compose):
     """``settings_for(*overrides)`` -> validated ``kt.config.Settings`` (raises ConfigError)."""
     from kt.config import settings_from_config
 
-    return lambda *overrides: settings_from_config(compose(*overrides))
+    return lambda *overrides: settings_from_config(compose(*overrides), overrides)

@@ -76,6 +76,11 @@ BAD = [
         ("scratch", "pa@60", "pa@240")),
     # Without -m a preset's sweep does not run; its one job was tagged fig3a and drawn in Fig. 3a.
     Bad(("experiment=fig3a",), "experiment", "fig3a", "without -m", ("condition=NAME", "pa@60", "scratch")),
+    # A condition's own key overridden: the condition won, silently (an LPA run filed as PA).
+    Bad(("experiment=fig3b", "condition=lpa@180", "transfer=pa"), "transfer", "pa",
+        "not allowed with condition=lpa@180", ("transfer.method='lpa'",)),
+    Bad(("experiment=fig3b", "condition=lpa@180", "schedule.transfer_at=100"), "schedule.transfer_at",
+        "100", "not allowed with condition=lpa@180", ("schedule.transfer_at=180",)),
     # A misspelled key: Hydra printed a traceback for the first and added the second unread.
     Bad(("schedule.durations=500",), "schedule.durations", "schedule.durations",
         "not a config key", ("duration", "eval_every", "transfer_at")),

@@ -76,6 +76,23 @@ def test_a_condition_applies_its_overrides(settings_for):
     assert settings_for("experiment=fig3a", "condition=scratch").run_label == "scratch"
 
 
+def test_an_override_of_a_key_the_condition_sets_is_refused_and_of_other_keys_applies(settings_for):
+    """The condition was merged over the command line: `condition=lpa@180 transfer=pa` ran LPA."""
+    for override, fixed in (("transfer=pa", "transfer.method='lpa'"),
+                            ("schedule.transfer_at=100", "schedule.transfer_at=180"),
+                            ("transfer.method=pa", "transfer.method='lpa'")):
+        with pytest.raises(ConfigError, match=re.escape(f"{override} is not allowed with "
+                                                        f"condition=lpa@180 of experiment=fig3b, "
+                                                        f"which sets {fixed}")):
+            settings_for("experiment=fig3b", "condition=lpa@180", override)
+    with pytest.raises(ConfigError, match="which sets transfer.threshold=0.001"):
+        settings_for("experiment=fig5", "condition=lpa@900_thr0.001", "transfer.threshold=0.002")
+    # The same value, or a key the condition leaves alone, is fine.
+    assert settings_for("experiment=fig3b", "condition=lpa@180", "schedule.transfer_at=180").run_label == "lpa@180"
+    chosen = settings_for("experiment=fig5", "condition=lpa@900", "transfer.threshold=0.002", "explorer.k=5")
+    assert chosen.run_label == "lpa@900 thr=0.002" and chosen.explorer.k == 5
+
+
 def test_an_unknown_condition_lists_the_presets_conditions(settings_for):
     with pytest.raises(ConfigError, match=r"condition='nope' is not allowed: valid conditions: "
                                           r"scratch, pa@60, pa@120, pa@180, pa@240"):
