@@ -13,7 +13,7 @@ to ``OUT/figures/``; the report (``kt.report.build_report``) goes to ``OUT/repor
 | ``fig5a`` | fig5 | learning curves per ground-truth threshold |
 | ``fig5b`` | fig5 | reaching rate against threshold at 20..100 % of the duration |
 | ``negative_transfer`` | negative_transfer | learning curves of every remedy |
-| ``EXPERIMENT_ROBOT`` | any other | learning curves |
+| ``EXPERIMENT_ROBOT`` | any other, or a paper preset on another robot | learning curves |
 | ``task_spaces_ROBOT`` | (any other robot) | task spaces, if ``kt.robots.load_pair`` knows it |
 """
 
@@ -277,13 +277,11 @@ def figure_jobs(frame, all_task_spaces=False) -> list[tuple[str, object]]:
     jobs = [(TASK_SPACE_FIGURES[r], paper[r]) for r in paper if all_task_spaces or r in robots]
     for robot in sorted(robots - set(paper)):
         jobs.append((_stem(f"task_spaces_{robot}"), lambda r=robot: _other_task_spaces(r)))
-    done = set()
+    paper_frame = report.paper_rows(frame)
     for experiment, robot in report.experiments(frame):
-        if experiment in EXPERIMENT_FIGURES:
-            if experiment not in done:
-                jobs += [(stem, lambda f=function: f(frame))
-                         for stem, function in EXPERIMENT_FIGURES[experiment]]
-                done.add(experiment)
+        if experiment in EXPERIMENT_FIGURES and report.PAPER_ROBOTS[experiment] == robot:
+            jobs += [(stem, lambda f=function: f(paper_frame))
+                     for stem, function in EXPERIMENT_FIGURES[experiment]]
         else:
             jobs.append((_stem(f"{experiment}_{robot}"),
                          lambda e=experiment, r=robot: custom_figure(frame, e, r)))

@@ -54,6 +54,12 @@ EXPECTED_LABELS = {
     "negative_transfer": ["scratch", "lpa@900", ORACLE],
 }
 
+# The robot pair of each paper experiment (its preset's ``override /robot``): the paper's figures
+# and claims use only the rows of that pair; runs of the preset on other robots are reported and
+# drawn as an experiment of their own (``paper_rows``).
+PAPER_ROBOTS = {"fig3a": "two_link", "fig3b": "two_link", "fig4": "three_link",
+                "fig4_uniform": "three_link", "fig5": "three_link", "negative_transfer": "three_link"}
+
 _KEY = ["experiment", "robot", "label", "seed", "time"]
 _TOL = 1e-6
 
@@ -106,6 +112,11 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         frame["source_file"] = "<memory>"
     notes = []
     frame = _separate_configurations(frame, notes)
+    for (experiment, robot), _ in frame.groupby(["experiment", "robot"]):
+        if PAPER_ROBOTS.get(experiment, robot) != robot:
+            notes.append(f"{experiment} holds runs of robot {robot}: they have a table and a figure "
+                         f"of their own ({experiment}_{robot}), and the paper's {experiment} figure "
+                         f"and claims use only its {PAPER_ROBOTS[experiment]} runs")
     frame = frame.sort_values("source_file", kind="stable")
     repeated = frame.duplicated(_KEY, keep="last")
     if repeated.any():
@@ -169,6 +180,13 @@ def _setting(value) -> str:
     if isinstance(value, str):
         return value
     return json.dumps(value, separators=(",", ":"))
+
+
+def paper_rows(frame) -> pd.DataFrame:
+    """The rows the paper's figures and claims may use: of a paper experiment only those of its
+    robot pair (``PAPER_ROBOTS``), whose curves they describe; every other row as it is."""
+    paper = frame["experiment"].map(PAPER_ROBOTS)
+    return frame[paper.isna() | (paper == frame["robot"])]
 
 
 def _select(frame, experiment, robot=None, label=None) -> pd.DataFrame:
@@ -735,7 +753,7 @@ def check_claims(frame, claims) -> list[Claim]:
 
 def all_claims(frame) -> list[Claim]:
     """Every claim of every section, checked against prepared rows."""
-    frame, _ = prepare(frame)
+    frame = paper_rows(prepare(frame)[0])
     return [c for _, claims in CLAIM_SECTIONS for c in check_claims(frame, claims)]
 
 
@@ -881,6 +899,7 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
                   "mean ± s.d. over seeds; transfer accuracy and reuse fraction per run.", "",
                   experiment_table(frame, experiment, robot), ""]
     lines += ["## Claims check", ""]
+    frame = paper_rows(frame)
     for title, claims in CLAIM_SECTIONS:
         checked = check_claims(frame, claims)
         lines += [f"### {title}", "",

@@ -68,6 +68,14 @@ def test_every_preset_condition_composes_and_its_sweep_names_only_known_conditio
     assert set(swept) <= set(conditions), f"{experiment} sweeps unknown conditions"
 
 
+@pytest.mark.parametrize("experiment", group_options("experiment"))
+def test_kt_plot_knows_the_robot_pair_of_every_preset(compose, experiment):
+    """kt.report.PAPER_ROBOTS decides which rows the paper's figures and claims use."""
+    from kt.report import PAPER_ROBOTS
+
+    assert PAPER_ROBOTS[experiment] == compose(f"experiment={experiment}").robot.name
+
+
 def test_a_condition_applies_its_overrides(settings_for):
     settings = settings_for("experiment=fig5", "condition=lpa@900_thr0.005")
     assert (settings.transfer.method, settings.transfer.threshold) == ("lpa", 0.005)

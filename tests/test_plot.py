@@ -489,3 +489,29 @@ def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
         np.testing.assert_allclose(line.get_xdata(), mean.index)
         np.testing.assert_allclose(line.get_ydata(), mean.to_numpy())
     assert lines[report.REFERENCE].get_color() == "black"
+
+
+def test_a_paper_preset_run_on_another_robot_is_kept_out_of_the_papers_figure_and_claims(tmp_path):
+    """`kt-run -m experiment=fig3b robot.name=long ...` beside the two-link sweep: fig3b's curves
+    and the Fig. 3 claims averaged both robots (and said "mean of 10 seeds" over 20 runs)."""
+    write_fig3(tmp_path / "paper")
+    alone = claims(load_all([tmp_path / "paper"]))
+    for label, rate in (("scratch", lambda t, s: 0.9), ("lpa@180", lambda t, s: 0.1)):
+        write_condition(tmp_path / "long", "fig3b", label, rate, robot="long",
+                        transfer="none" if label == "scratch" else "lpa",
+                        transfer_at=None if label == "scratch" else 180.0)
+    frame, notes = report.prepare(load_all([tmp_path]))
+    both = claims(frame)
+    assert {k: (c.measured, c.verdict) for k, c in both.items()} == \
+        {k: (c.measured, c.verdict) for k, c in alone.items()}
+    assert any("fig3b holds runs of robot long" in note for note in notes)
+    stems = [stem for stem, _ in plot.figure_jobs(frame)]
+    assert stems.count("fig3b") == 1 and "fig3b_long" in stems
+    build = dict(plot.figure_jobs(frame))
+    ax = build["fig3b"]().axes[0]
+    scratch = next(line for line in ax.get_lines() if line.get_label() == "scratch")
+    two_link = frame[(frame["experiment"] == "fig3b") & (frame["robot"] == "two_link") & (frame["label"] == "scratch")]
+    np.testing.assert_allclose(scratch.get_ydata(), two_link.groupby("time")["reaching_rate"].mean())
+    long_ax = build["fig3b_long"]().axes[0]
+    assert {line.get_label() for line in long_ax.get_lines() if not line.get_label().startswith("_")} == \
+        {"scratch", "lpa@180"}
