@@ -393,12 +393,24 @@ def transfer_labels(frame, experiment, transfer) -> dict[float, str]:
 
 
 def threshold_labels(frame, experiment) -> dict[float, str]:
-    """``{threshold (m): label}`` of the filtered conditions of ``experiment``."""
+    """``{threshold (m): label}`` of the filtered conditions of ``experiment``.
+
+    Several labels at one threshold (the preset's ``lpa@900 thr=0.005`` and a variant ``... w=0.5``):
+    the preset's label wins, then the plain ``{transfer}@{T} thr={t}``, else the first in order.
+    """
     table = conditions(frame, experiment)
     if table.empty:
         return {}
     chosen = table[table["threshold"].notna()]
-    return {float(row["threshold"]): label for label, row in chosen.iterrows()}
+    expected = EXPECTED_LABELS.get(experiment, [])
+    found: dict[float, tuple[int, str]] = {}
+    for label, row in chosen.iterrows():
+        threshold = float(row["threshold"])
+        plain = f"{row['transfer']}@{row['transfer_at']:g} thr={threshold:g}"
+        rank = 0 if label in expected else 1 if label == plain else 2
+        if threshold not in found or rank < found[threshold][0]:
+            found[threshold] = (rank, label)
+    return {threshold: label for threshold, (_, label) in found.items()}
 
 
 def transfer_time(frame, experiment, label) -> float | None:

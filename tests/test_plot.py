@@ -251,6 +251,12 @@ def test_fig4_and_fig5_claims(tmp_path):
         write_condition(tmp_path, "fig5", f"lpa@900 thr={threshold:g}", lpa3(lift_at, lift_final),
                         transfer="lpa", transfer_at=900.0, threshold=threshold, accuracy=1.0,
                         reuse=report.PAPER_REUSE[threshold], **common)
+    # A variant at 0.005 m (a remedy on top of the filter), sorted after the preset's label: the
+    # claims used whichever came last.
+    write_condition(tmp_path, "fig5", "lpa@900 thr=0.005 w=0.5", lpa3(0.0, -0.3), transfer="lpa",
+                    transfer_at=900.0, threshold=0.005, accuracy=1.0, reuse=0.826, **common)
+    frame, _ = report.prepare(load_all([tmp_path]))
+    assert report.threshold_labels(frame, "fig5")[0.005] == "lpa@900 thr=0.005"
     checked = claims(load_all([tmp_path]))
     for key in ("h", "i", "j", "k", "l", "m", "n"):
         assert checked[key].verdict == report.REPRODUCED, (key, checked[key])
