@@ -294,13 +294,14 @@ class Settings:
             label += f" thr={t.threshold:g}"
         if t.filter == "density":
             label += f" density={t.filter_quantile:g}"
-        if t.weight != 1.0:
+        knn = t.inverse_model == "knn"  # the remedies below act on the nearest-neighbour model
+        if knn and t.weight != 1.0:
             label += f" w={t.weight:g}"
-        if t.weight_decay is not None:
+        if knn and t.weight_decay is not None:
             label += f" tau={t.weight_decay:g}"
-        if t.forget_radius is not None:
+        if knn and t.forget_radius is not None:
             label += f" forget={t.forget_radius:g}"
-        if t.inverse_model != "knn":
+        if not knn:
             label += f" {t.inverse_model}"
         return label
 
@@ -326,6 +327,10 @@ class Settings:
                                "(it spreads the source data around the correspondences)"))
             if t.inverse_model != "mlp":
                 groups.append((["transfer.mlp_epochs"], with_ + f"transfer.inverse_model={t.inverse_model}"))
+            else:
+                groups.append(([f"transfer.{name}" for name in ("weight", "weight_decay", "forget_radius")],
+                               with_ + "transfer.inverse_model=mlp (they act on the nearest-neighbour "
+                               "model, which the MLP replaces from the transfer on)"))
         if e.goal_region != "workspace":
             groups.append((["explorer.goal_cell"], with_ + f"explorer.goal_region={e.goal_region} (it "
                            "is the workspace raster's cell)"))

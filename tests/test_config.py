@@ -176,6 +176,19 @@ def test_the_density_filter_needs_lpa_but_not_in_a_run_without_transfer(settings
     assert settings_for("transfer=none", "transfer.filter=density").transfer.filter == "density"
 
 
+def test_the_nearest_neighbour_remedies_are_not_in_an_mlp_label_and_warned_of(settings_for):
+    """The MLP replaces the k-NN model after the transfer: weights, decay and forgetting act on
+    nothing, and a label 'lpa@180 w=0.5 tau=100 forget=0.05 mlp' named them as if they did."""
+    settings = settings_for("transfer.inverse_model=mlp", "transfer.weight=0.5",
+                            "transfer.weight_decay=100", "transfer.forget_radius=0.05")
+    assert settings.run_label == "lpa@180 mlp"
+    assert settings.ineffective_options() == [
+        "transfer.weight=0.5, transfer.weight_decay=100.0, transfer.forget_radius=0.05 have no effect "
+        "with transfer.inverse_model=mlp (they act on the nearest-neighbour model, which the MLP "
+        "replaces from the transfer on)"]
+    assert settings.science() == settings_for("transfer.inverse_model=mlp").science()
+
+
 def test_transfer_time_is_not_checked_when_nothing_is_transferred(settings_for):
     settings = settings_for("transfer=none", "schedule.transfer_at=5000")
     assert settings.run_label == "scratch"
