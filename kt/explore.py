@@ -12,7 +12,7 @@ explores exactly as its scratch twin does up to 180 s (and, with the same seed, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -52,6 +52,24 @@ class Stream:
             self._position += count
             filled += count
         return out
+
+
+class _Block:
+    """Commands and their positions computed together, handed out as steps come. How the schedule
+    cuts exploration then changes no result: numpy's forward kinematics of one row and of many
+    rows can differ in the last bit."""
+
+    def __init__(self, q: np.ndarray, x: np.ndarray):
+        self.q, self.x, self.used = q, x, 0
+
+    @property
+    def left(self) -> int:
+        return len(self.q) - self.used
+
+    def take(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        rows = slice(self.used, self.used + n)
+        self.used += n
+        return self.q[rows], self.x[rows]
 
 
 class GoalRegion:
@@ -187,6 +205,8 @@ class GoalBabbling:
     forgetting: Forgetting = _NO_FORGETTING
     parametric: object = None  # an MLPInverse that takes over prediction after the transfer
     window: int = 256  # own samples (the newest) each online update of ``parametric`` uses
+    _motor: _Block | None = field(default=None, repr=False)  # motor babbling's commands
+    _batch: _Block | None = field(default=None, repr=False)  # the parametric model's batch
 
     def __post_init__(self) -> None:
         # The arm's arrays, made once: kt-run calls explore() for every evaluation interval.
@@ -219,8 +239,10 @@ class GoalBabbling:
         if self.model.n_stored == 0 and babble == 0 and n_steps > 0:
             babble = 1  # an empty model cannot predict: the first command is random
         if babble:
-            q = lower + self.motor_stream.take(babble) * (upper - lower)
-            self.model.partial_fit(q, self.arm.forward(q), group=OWN)
+            if self._motor is None or self._motor.left == 0:  # all of motor babbling at once
+                q = lower + self.motor_stream.take(max(babble, self.motor_babbling - self.n_own)) * (upper - lower)
+                self._motor = _Block(q, self.arm.forward(q))
+            self.model.partial_fit(*self._motor.take(babble), group=OWN)
             self.n_own += babble
         remaining = n_steps - babble
         sigma = self.noise * (upper - lower)
@@ -245,14 +267,20 @@ class GoalBabbling:
 
     def _explore_parametric(self, n_steps, lower, upper, sigma, batch: int = 64) -> None:
         """Goal babbling with a parametric model: predict a batch of goals, execute, then update
-        the model on the newest ``window`` own samples (the transferred data is never replayed)."""
+        the model on the newest ``window`` own samples (the transferred data is never replayed).
+        A batch is predicted whole and its samples stored as its steps come; the update follows
+        its last step, so an evaluation inside a batch changes nothing."""
         while n_steps > 0:
-            steps = min(n_steps, batch)
-            goals = self.region.goals(self.goal_stream.take(steps))
-            q = np.clip(self.parametric.predict(goals) + self.noise_stream.take(steps) * sigma, lower, upper)
-            self.model.partial_fit(q, self.arm.forward(q), group=OWN)
+            if self._batch is None or self._batch.left == 0:
+                goals = self.region.goals(self.goal_stream.take(batch))
+                q = np.clip(self.parametric.predict(goals) + self.noise_stream.take(batch) * sigma, lower, upper)
+                self._batch = _Block(q, self.arm.forward(q))
+            steps = min(n_steps, self._batch.left)
+            self.model.partial_fit(*self._batch.take(steps), group=OWN)
             self.n_own += steps
             n_steps -= steps
+            if self._batch.left:
+                continue  # the update waits for the batch's last step
             n = self.model.n_stored
             recent = slice(max(0, n - self.window), n)
             own = self.model.group_[recent] == OWN

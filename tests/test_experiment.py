@@ -209,6 +209,31 @@ def test_evaluation_points_cannot_be_changed_by_a_caller(settings_for):
     assert np.all(np.isfinite(points))
 
 
+@pytest.mark.parametrize("parametric", [False, True])
+def test_how_exploration_is_cut_changes_no_bit_of_motor_babbling_or_a_parametric_model(parametric):
+    """Motor babbling's forward kinematics ran per piece (numpy's of one row and of many differ in
+    the last bit), and the MLP's batches restarted at every evaluation: eval_every changed results."""
+    from kt.explore import GoalBabbling
+    from kt.models import MLPInverse, NearestNeighbourInverse
+    from kt.robots import load_pair
+
+    arm = load_pair("two_link").target
+    samples = []
+    for pieces in ([300], [1, 1, 3, 1, 50, 1, 60, 64, 119], [1] * 30 + [7] * 38 + [4]):
+        model = NearestNeighbourInverse(k=3)
+        explorer = GoalBabbling.create(arm, model, np.random.default_rng(0), motor_babbling=25)
+        if parametric:
+            explorer.explore(40)
+            q, x, _ = model.samples()
+            explorer.parametric = MLPInverse(arm.joint_limits, arm.reach, hidden=(8,)).partial_fit(q, x)
+        for steps in pieces:
+            explorer.explore(steps)
+        samples.append(model.samples()[:2])
+    for q, x in samples[1:]:
+        np.testing.assert_array_equal(q, samples[0][0])
+        np.testing.assert_array_equal(x, samples[0][1])
+
+
 def test_the_transferred_weight_is_w_exp_minus_t_over_t_at_every_evaluation():
     """README: transferred samples weigh W exp(-t/T), t seconds after the transfer. At the end of
     an interval the weight is that of its end (it once lagged one step behind), whichever way
