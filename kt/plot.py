@@ -156,7 +156,7 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     ax.set_xlim(0, float(stats["time"].max()))
     ax.set_ylim(0, 1)
     ax.set_xlabel("exploration time (s)")
-    ax.set_ylabel("reaching rate (error ≤ 0.01 m)")
+    ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, experiment, robot)})")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0)) if many else dict(loc="lower right")
@@ -238,7 +238,7 @@ def fig5b(frame) -> Figure | None:
     ax.minorticks_off()
     ax.set_ylim(0, 1)
     ax.set_xlabel("transfer threshold (m, log scale)")
-    ax.set_ylabel("reaching rate (error ≤ 0.01 m)")
+    ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, 'fig5')})")
     ax.set_title("Fig. 5b: three-link robots, threshold at fractions of the total time")
     ax.grid(alpha=0.3)
     counts = report.curve_stats(frame, "fig5")["n"]

@@ -60,6 +60,8 @@ EXPECTED_LABELS = {
 PAPER_ROBOTS = {"fig3a": "two_link", "fig3b": "two_link", "fig4": "three_link",
                 "fig4_uniform": "three_link", "fig5": "three_link", "negative_transfer": "three_link"}
 
+PAPER_TOLERANCE = 0.01  # m: the paper's reaching tolerance and transfer-accuracy tolerance
+
 _KEY = ["experiment", "robot", "label", "seed", "time"]
 _TOL = 1e-6
 
@@ -112,6 +114,12 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         frame["source_file"] = "<memory>"
     notes = []
     frame = _separate_configurations(frame, notes)
+    frame["tolerance"] = _recorded_tolerance(frame)
+    off = frame[frame["experiment"].isin(list(PAPER_ROBOTS)) & frame["tolerance"].notna()
+                & (frame["tolerance"] != PAPER_TOLERANCE)]
+    for (experiment, tolerance), _ in off.groupby(["experiment", "tolerance"]):
+        notes.append(f"{experiment} holds runs with evaluation.tolerance={tolerance:g} m: the claims "
+                     f"leave them out (the paper's numbers are at {PAPER_TOLERANCE:g} m)")
     for (experiment, robot), _ in frame.groupby(["experiment", "robot"]):
         if PAPER_ROBOTS.get(experiment, robot) != robot:
             notes.append(f"{experiment} holds runs of robot {robot}: they have a table and a figure "
@@ -180,6 +188,37 @@ def _setting(value) -> str:
     if isinstance(value, str):
         return value
     return json.dumps(value, separators=(",", ":"))
+
+
+def _recorded_tolerance(frame) -> pd.Series:
+    """Each row's ``evaluation.tolerance`` (m) as its results.json recorded it; NaN if it did not."""
+    if "settings" not in frame.columns:
+        return pd.Series(np.nan, index=frame.index)
+    known = {}
+    for text in frame["settings"].fillna("").unique():
+        try:
+            known[text] = float(json.loads(text)["evaluation.tolerance"])
+        except (ValueError, KeyError, TypeError):
+            known[text] = np.nan
+    return frame["settings"].fillna("").map(known).astype(float)
+
+
+def tolerance_text(frame, experiment=None, robot=None) -> str:
+    """The reaching tolerance of these rows for a figure or a table: ``0.01 m``, or the values
+    when they differ, or ``evaluation.tolerance`` when no file recorded it."""
+    rows = frame if experiment is None else _select(frame, experiment, robot)
+    values = sorted(rows["tolerance"].dropna().unique()) if "tolerance" in rows.columns else []
+    if not values:
+        return "evaluation.tolerance"
+    return " / ".join(f"{v:g}" for v in values) + " m"
+
+
+def claim_rows(frame) -> pd.DataFrame:
+    """The rows the claims use: ``paper_rows`` evaluated at the paper's tolerance (or unrecorded)."""
+    frame = paper_rows(frame)
+    if "tolerance" not in frame.columns:
+        return frame
+    return frame[frame["tolerance"].isna() | (frame["tolerance"] == PAPER_TOLERANCE)]
 
 
 def paper_rows(frame) -> pd.DataFrame:
@@ -765,7 +804,7 @@ def check_claims(frame, claims) -> list[Claim]:
 
 def all_claims(frame) -> list[Claim]:
     """Every claim of every section, checked against prepared rows."""
-    frame = paper_rows(prepare(frame)[0])
+    frame = claim_rows(prepare(frame)[0])
     return [c for _, claims in CLAIM_SECTIONS for c in check_claims(frame, claims)]
 
 
@@ -907,11 +946,12 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
     lines = _header(frame, files, list(skipped), notes)
     lines += ["## Results per experiment", ""]
     for experiment, robot in experiments(frame):
-        lines += [f"### {experiment} ({robot})", "", "Reaching rate within 0.01 m, "
-                  "mean ± s.d. over seeds; transfer accuracy and reuse fraction per run.", "",
+        lines += [f"### {experiment} ({robot})", "",
+                  f"Reaching rate within {tolerance_text(frame, experiment, robot)}, mean ± s.d. "
+                  "over seeds; transfer accuracy and reuse fraction per run.", "",
                   experiment_table(frame, experiment, robot), ""]
     lines += ["## Claims check", ""]
-    frame = paper_rows(frame)
+    frame = claim_rows(frame)
     for title, claims in CLAIM_SECTIONS:
         checked = check_claims(frame, claims)
         lines += [f"### {title}", "",

@@ -521,3 +521,29 @@ def test_a_paper_preset_run_on_another_robot_is_kept_out_of_the_papers_figure_an
     long_ax = build["fig3b_long"]().axes[0]
     assert {line.get_label() for line in long_ax.get_lines() if not line.get_label().startswith("_")} == \
         {"scratch", "lpa@180"}
+
+
+def test_the_reaching_tolerance_runs_used_is_shown_and_other_tolerances_stay_out_of_the_claims(tmp_path):
+    """`kt-run -m evaluation.tolerance=0.03 ...`: the axes and the report said 0.01 m, and the
+    claims compared 3 cm rates and accuracies with the paper's 1 cm numbers."""
+    for tolerance in (0.01, 0.03):
+        root = tmp_path / f"tol{tolerance:g}"
+        write_fig3(root)
+        for results in root.rglob("results.csv"):  # as kt-run records them: the settings too
+            write_results(results.parent, load_all([results]).drop(columns=["source_file", "settings"])
+                          .to_dict("records"), config_hash="test",
+                          meta={"settings": {"evaluation.tolerance": tolerance}})
+    paper = claims(load_all([tmp_path / "tol0.01"]))
+    wide, notes = report.prepare(load_all([tmp_path / "tol0.03"]))
+    assert report.tolerance_text(wide, "fig3b") == "0.03 m"
+    assert plot.fig3b(wide).axes[0].get_ylabel() == "reaching rate (error ≤ 0.03 m)"
+    assert "Reaching rate within 0.03 m" in report.build_report(load_all([tmp_path / "tol0.03"]))
+    assert any("fig3b holds runs with evaluation.tolerance=0.03 m" in note for note in notes)
+    assert paper["b"].verdict == report.REPRODUCED
+    assert all(c.verdict == report.MISSING for c in claims(wide).values())
+    both, _ = report.prepare(load_all([tmp_path]))
+    assert report.tolerance_text(both, "fig3b") == "0.01 / 0.03 m"
+    # Mixed, the labels are kept apart by their recorded tolerance; no claim uses the 3 cm runs.
+    assert all(c.verdict == report.MISSING
+               or c.measured.replace(" evaluation.tolerance=0.01", "") == paper[k].measured
+               for k, c in claims(both).items())
