@@ -371,6 +371,26 @@ def _check_single_preset(args: list[str]) -> str | None:
             f"condition=NAME (valid: {', '.join(map(str, conditions))})")
 
 
+def _check_jobs(args: list[str]) -> str | None:
+    """One sentence if the joblib launcher is told to run a number of jobs at once that is not a
+    non-zero integer (``KT_JOBS=0``, ``hydra.launcher.n_jobs=abc``); joblib and OmegaConf fail on
+    it with a traceback after the sweep directory is made."""
+    if "hydra/launcher=joblib" not in args:
+        return None
+    given = [("KT_JOBS", os.environ["KT_JOBS"])] if "KT_JOBS" in os.environ else []
+    given += [("hydra.launcher.n_jobs", a.split("=", 1)[1]) for a in args
+              if a.startswith("hydra.launcher.n_jobs=")]
+    for name, value in given:
+        try:
+            ok = int(value) != 0
+        except ValueError:
+            ok = False
+        if not ok:
+            return (f"{name}={value!r} is not allowed: it must be a non-zero integer, how many jobs "
+                    "the joblib launcher runs at once (-1: one per core)")
+    return None
+
+
 _LAUNCHER_EXTRAS = {"ray": "ray"}  # launcher configs whose plugin is an optional extra of kt
 
 
@@ -399,8 +419,8 @@ def _check_launcher(args: list[str]) -> str | None:
 def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
-    message = (_check_overrides(args) or _check_launcher(args) or _check_output_dir(args)
-               or _check_single_preset(args))
+    message = (_check_overrides(args) or _check_launcher(args) or _check_jobs(args)
+               or _check_output_dir(args) or _check_single_preset(args))
     if message:
         _fail(message)
     try:

@@ -426,6 +426,27 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         assert not (tmp_path / "sweep").exists()
 
 
+def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is_made(kt_run, tmp_path,
+                                                                                      monkeypatch):
+    """KT_JOBS=0 or hydra.launcher.n_jobs=abc gave a 36-line traceback and left a sweep folder."""
+    from kt import cli
+
+    joblib = ["-m", "seed=0,1", "hydra/launcher=joblib"]
+    monkeypatch.delenv("KT_JOBS", raising=False)
+    assert cli._check_jobs(joblib) is None and cli._check_jobs([*joblib, "hydra.launcher.n_jobs=-1"]) is None
+    assert cli._check_jobs([*joblib, "hydra.launcher.n_jobs=abc"]).startswith(
+        "hydra.launcher.n_jobs='abc' is not allowed: it must be a non-zero integer")
+    monkeypatch.setenv("KT_JOBS", "2")
+    assert cli._check_jobs(joblib) is None
+    monkeypatch.setenv("KT_JOBS", "abc")
+    assert cli._check_jobs(["-m", "seed=0,1"]) is None  # only the joblib launcher reads it
+    result = kt_run(tmp_path, *joblib, f"hydra.sweep.dir={tmp_path / 'sweep'}", env={"KT_JOBS": "0"})
+    lines = output_lines(result)
+    assert result.returncode == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("kt-run: error: KT_JOBS='0' is not allowed")
+    assert not (tmp_path / "sweep").exists()
+
+
 def test_a_copied_results_csv_taken_for_an_interrupted_write_is_kept_not_overwritten(tmp_path):
     """A results.csv without results.json whose label, seed and length match is run again as an
     interrupted write; when the new rows differ it was another configuration's: kept aside."""
