@@ -63,6 +63,23 @@ def count_sweep_jobs(config: DictConfig) -> Optional[int]:
     return sum(len(batch) for batch in batches)
 
 
+def _job_dirs(config: DictConfig) -> Optional[str]:
+    """Where the jobs of a sweep over several presets go (``outputs/sweeps/fig3a, .../fig3b``,
+    as the default ``hydra.sweep.dir`` names each job's preset), or None for one folder."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    raw = str(OmegaConf.to_container(config.hydra.sweep, resolve=False).get("dir", ""))
+    if "${experiment}" not in raw:
+        return None
+    lines = list(OmegaConf.to_container(config.hydra.overrides.task, resolve=False))
+    for override in OverridesParser.create().parse_overrides(lines):
+        if override.key_or_group == "experiment" and override.is_choice_sweep():
+            presets = [str(value) for value in override.sweep_iterator()]
+            where = ", ".join(str(Path(raw.replace("${experiment}", p)).absolute()) for p in presets)
+            return f"{where} (this sweep's own record: {Path(str(config.hydra.sweep.dir)).absolute()})"
+    return None
+
+
 def _remove_stale_ledgers(sweep_dir: Path) -> None:
     """Delete the ledgers that killed sweeps of this host left behind (their process is gone)."""
     prefix = f"{LEDGER_PREFIX}{socket.gethostname()}-"
@@ -155,7 +172,7 @@ class SweepProgress(Callback):
         self._thread = threading.Thread(target=self._poll, name="kt-sweep-progress", daemon=True)
         self._thread.start()
         if self._total is not None:
-            log.info("sweep: %d jobs in %s", self._total, sweep_dir)
+            log.info("sweep: %d jobs in %s", self._total, _job_dirs(config) or sweep_dir)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if self._stop is not None:

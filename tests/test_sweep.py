@@ -290,3 +290,21 @@ def test_progress_line():
         "sweep: 30/40 jobs done, 66 min 40 s elapsed, ~66 min 40 s left"
     assert progress_line(3, None, 3, 0, 0, 9) == "sweep: 3 jobs done, 9 s elapsed"
     assert progress_line(40, 40, 39, 0, 1, 100) == "sweep: 40/40 jobs done (1 failed), 100 s elapsed"
+
+
+def test_a_sweep_over_presets_names_each_presets_folder():
+    """`kt-run -m experiment=fig3a,fig3b ...` said "2 jobs in outputs/sweeps/custom", where only
+    multirun.yaml goes: each job's folder is its preset's."""
+    from omegaconf import OmegaConf
+
+    from kt.sweep import _job_dirs
+
+    def config(task, sweep_dir="outputs/sweeps/${experiment}"):
+        return OmegaConf.create({"experiment": "custom", "hydra": {"sweep": {"dir": sweep_dir},
+                                                                   "overrides": {"task": task}}})
+
+    where = _job_dirs(config(["experiment=fig3a,fig3b", "seed=0"]))
+    assert where.startswith(f"{Path('outputs/sweeps/fig3a').absolute()}, {Path('outputs/sweeps/fig3b').absolute()}")
+    assert where.endswith(f"(this sweep's own record: {Path('outputs/sweeps/custom').absolute()})")
+    assert _job_dirs(config(["seed=0,1"])) is None
+    assert _job_dirs(config(["experiment=fig3a,fig3b"], sweep_dir="/tmp/mine")) is None
