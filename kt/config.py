@@ -8,6 +8,7 @@ user-facing groups), so a wrong type (``transfer.threshold=abc``) fails at compo
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -451,3 +452,37 @@ def _check_condition_overrides(cfg, name: str, condition: dict, overrides: Seque
                     f"experiment={cfg.get('experiment')}, which sets {dotted}={value!r}: a "
                     "condition's own keys cannot be overridden (leave the override out, or run "
                     "without the preset)")
+
+
+def preset_settings(experiment: str) -> dict:
+    """``{run label: Settings.science()}`` of every condition of the packaged preset
+    ``experiment``, as kt-run records them; ``{}`` if it is no packaged preset (or does not
+    compose). kt-plot tells the preset's own runs from variants of them with it."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():
+        return {}  # inside a Hydra app or another composition: leave it alone (and uncached)
+    return _preset_settings(experiment)
+
+
+@functools.lru_cache(maxsize=None)
+def _preset_settings(experiment: str) -> dict:
+    import warnings
+
+    from hydra import compose, initialize_config_module
+
+    try:
+        register_schemas()
+        with initialize_config_module(config_module="kt.conf", version_base="1.3"), \
+                warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            cfg = compose(config_name="config", overrides=[f"experiment={experiment}"])
+        found = {}
+        for name in cfg.get("conditions") or {}:
+            chosen = cfg.copy()
+            chosen.condition = name
+            settings = settings_from_config(chosen)
+            found[settings.run_label] = settings.science()
+        return found
+    except Exception:  # noqa: BLE001 - an unknown or broken preset has no reference settings
+        return {}

@@ -156,25 +156,38 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     every file of the group recorded its settings (``results.json`` holds them since this was added)."""
     if "settings" not in frame.columns:
         return frame
+    from kt.config import preset_settings  # composes the packaged presets: only when needed
+
     files = frame.drop_duplicates("source_file")
     renamed = {}
     for (experiment, robot, label), group in files.groupby(["experiment", "robot", "label"]):
         recorded = group["settings"].fillna("")
-        if (recorded == "").any() or recorded.nunique() < 2:
+        if (recorded == "").any():
             continue
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"], recorded)}
         # Keys some files lack (an option that does nothing there, a field another kt version
         # did not have) say nothing about a difference: only keys every file recorded count.
         keys = sorted(set.intersection(*(set(p) for p in parsed.values())))
-        differing = [key for key in keys
-                     if len({json.dumps(p[key], sort_keys=True) for p in parsed.values()}) > 1]
+        preset = preset_settings(experiment).get(label) if PAPER_ROBOTS.get(experiment) == robot else None
+        if preset is not None:  # a paper preset's condition: what differs from the preset's own
+            differing = sorted({key for key in keys if key in preset
+                                for p in parsed.values() if p[key] != preset[key]})
+        else:
+            differing = [key for key in keys
+                         if len({json.dumps(p[key], sort_keys=True) for p in parsed.values()}) > 1]
         if not differing:
             continue
         for source, settings in parsed.items():
-            renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in differing])
+            shown = [key for key in differing if preset is None or settings[key] != preset[key]]
+            renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in shown])
         new = sorted(set(renamed[source] for source in parsed))
-        notes.append(f"{experiment} / {label} holds runs of {len(new)} configurations, which differ in "
-                     f"{', '.join(differing)}: kept apart as {'; '.join(new)}")
+        if preset is not None:
+            notes.append(f"{experiment} / {label} holds runs that differ from the preset's condition in "
+                         f"{', '.join(differing)}: kept apart as {'; '.join(new)} (the paper's figure "
+                         f"and claims use the preset's own runs, labelled {label})")
+        else:
+            notes.append(f"{experiment} / {label} holds runs of {len(new)} configurations, which differ in "
+                         f"{', '.join(differing)}: kept apart as {'; '.join(new)}")
     if renamed:
         frame = frame.copy()
         frame["label"] = [renamed.get(source, label) for source, label in zip(frame["source_file"], frame["label"])]

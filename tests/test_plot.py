@@ -547,3 +547,33 @@ def test_the_reaching_tolerance_runs_used_is_shown_and_other_tolerances_stay_out
     assert all(c.verdict == report.MISSING
                or c.measured.replace(" evaluation.tolerance=0.01", "") == paper[k].measured
                for k, c in claims(both).items())
+
+
+def test_runs_that_differ_from_their_presets_condition_are_variants_not_the_papers_runs(tmp_path):
+    """`kt-run -m experiment=fig3b explorer.k=5` beside the paper's sweep, or alone: its runs
+    carry the preset's labels, so fig3b's curves and the Fig. 3 claims took k=5 runs for the
+    paper's (alone, silently). They are now named by what differs from the preset."""
+    from kt.config import preset_settings
+
+    def record(root, change):
+        for results in root.rglob("results.csv"):
+            rows = load_all([results])
+            label = rows["label"].iloc[0]
+            science = {**preset_settings(rows["experiment"].iloc[0])[label], **change}
+            write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
+                          config_hash="test", meta={"settings": science})
+
+    write_fig3(tmp_path / "paper")
+    record(tmp_path / "paper", {})
+    write_fig3(tmp_path / "k5", lpa_lift_180=0.01)  # k=5 runs: lpa@180 barely lifts
+    record(tmp_path / "k5", {"explorer.k": 5})
+    paper = claims(load_all([tmp_path / "paper"]))
+    assert paper["b"].verdict == report.REPRODUCED
+    frame, notes = report.prepare(load_all([tmp_path]))
+    assert {"lpa@180", "lpa@180 explorer.k=5", "scratch", "scratch explorer.k=5"} <= set(frame["label"])
+    assert any(note.startswith("fig3b / lpa@180 holds runs that differ from the preset's condition in "
+                               "explorer.k: kept apart as lpa@180; lpa@180 explorer.k=5") for note in notes)
+    assert {k: c.measured for k, c in claims(load_all([tmp_path])).items()} == \
+        {k: c.measured for k, c in paper.items()}
+    alone = claims(load_all([tmp_path / "k5"]))  # only variants: no paper runs to check
+    assert alone["b"].verdict == report.MISSING
