@@ -138,7 +138,10 @@ class TransferConfig:
     method: str = "lpa"
     threshold: Optional[float] = None
     n_source: Optional[int] = None
-    source_data: str = "correspondence"
+    # The transfer YAMLs say correspondence; none.yaml leaves this default. It stays: a run's
+    # config hash covers every field, so a new default here would make kt-run refuse to resume
+    # (as "another configuration") every transfer=none job of existing sweep folders.
+    source_data: str = "uniform"
     source_spread: float = 0.05
     c_min: float = 0.001
     n_min: Optional[int] = None
