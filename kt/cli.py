@@ -377,9 +377,10 @@ def _check_jobs(args: list[str]) -> str | None:
     it with a traceback after the sweep directory is made."""
     if "hydra/launcher=joblib" not in args:
         return None
-    given = [("KT_JOBS", os.environ["KT_JOBS"])] if "KT_JOBS" in os.environ else []
-    given += [("hydra.launcher.n_jobs", a.split("=", 1)[1]) for a in args
-              if a.startswith("hydra.launcher.n_jobs=")]
+    given = [("hydra.launcher.n_jobs", a.split("=", 1)[1]) for a in args
+             if a.lstrip("+").startswith("hydra.launcher.n_jobs=")]
+    if not given and "KT_JOBS" in os.environ:  # the default an override replaces
+        given = [("KT_JOBS", os.environ["KT_JOBS"])]
     for name, value in given:
         try:
             ok = int(value) != 0

@@ -430,9 +430,14 @@ def settings_from_config(cfg, overrides: Sequence[str] = ()) -> Settings:
     return settings.validate()
 
 
+_GROUPS = ("robot", "explorer", "transfer", "schedule")  # the config groups a condition can touch
+_GROUP_IDENTITY = {"transfer": "transfer.method", "robot": "robot.name", "explorer": "explorer.name"}
+
+
 def _check_condition_overrides(cfg, name: str, condition: dict, overrides: Sequence[str]) -> None:
     """Refuse an override that changes a key condition ``name`` sets (``schedule.transfer_at=100``
-    with ``condition=lpa@180``, ``transfer=pa`` with it): the run would be the condition's."""
+    with ``condition=lpa@180``, ``transfer=pa`` with it): the run would be the condition's. A
+    group option conflicts only through what it names (a transfer's method, a robot's name)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
 
@@ -448,8 +453,12 @@ def _check_condition_overrides(cfg, name: str, condition: dict, overrides: Seque
     walk("", condition)
     for override in OverridesParser.create().parse_overrides(list(overrides)):
         key = override.key_or_group
+        # A group option (transfer=pa) names its method; its other keys are the option's defaults,
+        # which a condition may set (schedule=three_link keeps the condition's transfer time).
+        named = [_GROUP_IDENTITY[key]] if key in _GROUP_IDENTITY else [] if key in _GROUPS else None
         for dotted, value in fixed.items():
-            if (dotted == key or dotted.startswith(key + ".")) and OmegaConf.select(cfg, dotted) != value:
+            matches = dotted in named if named is not None else dotted == key or dotted.startswith(key + ".")
+            if matches and OmegaConf.select(cfg, dotted) != value:
                 raise ConfigError(
                     f"{override.input_line} is not allowed with condition={name} of "
                     f"experiment={cfg.get('experiment')}, which sets {dotted}={value!r}: a "

@@ -440,6 +440,8 @@ def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is
     assert cli._check_jobs(joblib) is None
     monkeypatch.setenv("KT_JOBS", "abc")
     assert cli._check_jobs(["-m", "seed=0,1"]) is None  # only the joblib launcher reads it
+    assert cli._check_jobs([*joblib, "hydra.launcher.n_jobs=2"]) is None  # the override wins
+    assert cli._check_jobs([*joblib, "++hydra.launcher.n_jobs=0"]).startswith("hydra.launcher.n_jobs='0'")
     result = kt_run(tmp_path, *joblib, f"hydra.sweep.dir={tmp_path / 'sweep'}", env={"KT_JOBS": "0"})
     lines = output_lines(result)
     assert result.returncode == 2 and len(lines) == 1, lines

@@ -102,6 +102,11 @@ def test_an_override_of_a_key_the_condition_sets_is_refused_and_of_other_keys_ap
             settings_for("experiment=fig3b", "condition=lpa@180", override)
     with pytest.raises(ConfigError, match="which sets transfer.threshold=0.001"):
         settings_for("experiment=fig5", "condition=lpa@900_thr0.001", "transfer.threshold=0.002")
+    # A group option conflicts through its method only: the 5000 s schedule keeps lpa@180's time.
+    with pytest.raises(ConfigError, match="transfer=pa is not allowed"):
+        settings_for("experiment=fig3b", "condition=lpa@180", "transfer=pa")
+    long = settings_for("experiment=fig3b", "condition=lpa@180", "schedule=three_link")
+    assert (long.schedule.duration, long.schedule.transfer_at) == (5000.0, 180.0)
     # The same value, or a key the condition leaves alone, is fine.
     assert settings_for("experiment=fig3b", "condition=lpa@180", "schedule.transfer_at=180").run_label == "lpa@180"
     chosen = settings_for("experiment=fig5", "condition=lpa@900", "transfer.threshold=0.002", "explorer.k=5")
