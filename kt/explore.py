@@ -23,6 +23,7 @@ from kt.robots import PlanarArm, grid_per_joint, planar_forward_one
 
 GOAL_REGIONS = ("box", "workspace")
 MAX_CHUNK = 1 << 16  # steps per compiled call: bounds the node space reserved ahead
+MOTOR_BLOCK = 4096  # motor-babbling commands drawn and executed together (at most)
 
 
 class Stream:
@@ -141,17 +142,46 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
         active[n] = 1
         kdtree.insert(tree, n)
         if forgetting:
-            for c in range(d):
-                scaled[c] = (q_store[n, c] - lower[c]) / (upper[c] - lower[c])
-            count = hits.shape[0]
-            while count == hits.shape[0]:
-                count = kdtree.within(f_tree, f_active, scaled, f_radius, stack_node, hits)
-                for j in range(count):
-                    f_active[hits[j]] = 0
-                    active[f_index[hits[j]]] = 0
+            _forget(q_store, n, lower, upper, active, f_tree, f_active, f_index, f_radius, scaled,
+                    hits, stack_node)
     if since_transfer >= 0:  # the weight at the end of these steps, where an evaluation may come
         _decay(group_weights, weight0, decay_steps, since_transfer)
     return since_transfer
+
+
+@njit(cache=True)
+def _random_steps_after_transfer(q_store, active, first, stop, lower, upper, group_weights, weight0,
+                                 decay_steps, since_transfer, f_tree, f_active, f_index, f_radius):
+    """What an own step after the transfer does besides being stored, for the random commands
+    (motor babbling that outlasts the transfer) in rows ``first..stop-1``: the weight ages, and
+    each command retires the transferred samples it lands near. Returns ``since_transfer``."""
+    d = q_store.shape[1]
+    stack_node = np.empty((1, kdtree.STACK_SIZE), dtype=np.int64)
+    scaled = np.empty(d)
+    hits = np.empty(256, dtype=np.int64)
+    forgetting = f_radius > 0.0 and f_tree[5][kdtree.N_POINTS] > 0
+    for n in range(first, stop):
+        since_transfer += 1
+        if forgetting:
+            _forget(q_store, n, lower, upper, active, f_tree, f_active, f_index, f_radius, scaled,
+                    hits, stack_node)
+    _decay(group_weights, weight0, decay_steps, since_transfer)
+    return since_transfer
+
+
+@njit(cache=True, inline="always")
+def _forget(q_store, n, lower, upper, active, f_tree, f_active, f_index, f_radius, scaled, hits,
+            stack_node):
+    """Retire the transferred samples whose commands lie within ``f_radius`` of own command ``n``
+    (joint ranges scaled to [0, 1])."""
+    for c in range(q_store.shape[1]):
+        scaled[c] = (q_store[n, c] - lower[c]) / (upper[c] - lower[c])
+    count = hits.shape[0]
+    while count == hits.shape[0]:
+        count = kdtree.within(f_tree, f_active, scaled, f_radius, stack_node, hits)
+        for j in range(count):
+            f_active[hits[j]] = 0
+            active[f_index[hits[j]]] = 0
 
 
 @njit(cache=True, inline="always")
@@ -238,13 +268,23 @@ class GoalBabbling:
         babble = min(n_steps, max(0, self.motor_babbling - self.n_own))
         if self.model.n_stored == 0 and babble == 0 and n_steps > 0:
             babble = 1  # an empty model cannot predict: the first command is random
-        if babble:
-            if self._motor is None or self._motor.left == 0:  # all of motor babbling at once
-                q = lower + self.motor_stream.take(max(babble, self.motor_babbling - self.n_own)) * (upper - lower)
-                self._motor = _Block(q, self.arm.forward(q))
-            self.model.partial_fit(*self._motor.take(babble), group=OWN)
-            self.n_own += babble
         remaining = n_steps - babble
+        while babble > 0:
+            if self._motor is None or self._motor.left == 0:  # motor babbling in whole blocks
+                rows = min(MOTOR_BLOCK, max(babble, self.motor_babbling - self.n_own))
+                q = lower + self.motor_stream.take(rows) * (upper - lower)
+                self._motor = _Block(q, self.arm.forward(q))
+            steps = min(babble, self._motor.left)
+            first = self.model.n_stored
+            self.model.partial_fit(*self._motor.take(steps), group=OWN)
+            self.n_own += steps
+            babble -= steps
+            if self.since_transfer >= 0:
+                model, f = self.model, self.forgetting
+                self.since_transfer = _random_steps_after_transfer(
+                    model.q_, model.active_, first, model.n_stored, lower, upper,
+                    model.group_weights_, model.transfer_weight, self.weight_decay_steps,
+                    self.since_transfer, f.tree, f.active, f.index, f.radius)
         sigma = self.noise * (upper - lower)
         if self.parametric is not None:
             self._explore_parametric(remaining, lower, upper, sigma)
