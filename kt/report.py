@@ -123,8 +123,8 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     for (experiment, robot), _ in frame.groupby(["experiment", "robot"]):
         if PAPER_ROBOTS.get(experiment, robot) != robot:
             notes.append(f"{experiment} holds runs of robot {robot}: they have a table and a figure "
-                         f"of their own ({experiment}_{robot}), and the paper's {experiment} figure "
-                         f"and claims use only its {PAPER_ROBOTS[experiment]} runs")
+                         f"of their own ({experiment}_{robot}), and the paper's figures and claims "
+                         f"for {experiment} use only its {PAPER_ROBOTS[experiment]} runs")
     frame = frame.sort_values("source_file", kind="stable")
     repeated = frame.duplicated(_KEY, keep="last")
     if repeated.any():

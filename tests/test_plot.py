@@ -543,10 +543,11 @@ def test_the_reaching_tolerance_runs_used_is_shown_and_other_tolerances_stay_out
     assert all(c.verdict == report.MISSING for c in claims(wide).values())
     both, _ = report.prepare(load_all([tmp_path]))
     assert report.tolerance_text(both, "fig3b") == "0.01 / 0.03 m"
-    # Mixed, the labels are kept apart by their recorded tolerance; no claim uses the 3 cm runs.
-    assert all(c.verdict == report.MISSING
-               or c.measured.replace(" evaluation.tolerance=0.01", "") == paper[k].measured
-               for k, c in claims(both).items())
+    # Mixed, the 3 cm runs are variants of the presets' conditions (`lpa@180
+    # evaluation.tolerance=0.03`) and the claims are those of the 1 cm runs alone.
+    assert "lpa@180 evaluation.tolerance=0.03" in set(both["label"]) and "lpa@180" in set(both["label"])
+    assert {k: (c.measured, c.verdict) for k, c in claims(both).items()} == \
+        {k: (c.measured, c.verdict) for k, c in paper.items()}
 
 
 def test_runs_that_differ_from_their_presets_condition_are_variants_not_the_papers_runs(tmp_path):
