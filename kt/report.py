@@ -182,9 +182,10 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
             renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in shown])
         new = sorted(set(renamed[source] for source in parsed))
         if preset is not None:
+            own = (f"the paper's figure and claims use the preset's own runs, labelled {label}"
+                   if label in new else "none of them is the preset's own, so the claims have none")
             notes.append(f"{experiment} / {label} holds runs that differ from the preset's condition in "
-                         f"{', '.join(differing)}: kept apart as {'; '.join(new)} (the paper's figure "
-                         f"and claims use the preset's own runs, labelled {label})")
+                         f"{', '.join(differing)}: kept apart as {'; '.join(new)} ({own})")
         else:
             notes.append(f"{experiment} / {label} holds runs of {len(new)} configurations, which differ in "
                          f"{', '.join(differing)}: kept apart as {'; '.join(new)}")

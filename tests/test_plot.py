@@ -578,3 +578,6 @@ def test_runs_that_differ_from_their_presets_condition_are_variants_not_the_pape
         {k: c.measured for k, c in paper.items()}
     alone = claims(load_all([tmp_path / "k5"]))  # only variants: no paper runs to check
     assert alone["b"].verdict == report.MISSING
+    _, notes = report.prepare(load_all([tmp_path / "k5"]))
+    assert any(note.endswith("kept apart as lpa@180 explorer.k=5 (none of them is the preset's own, "
+                             "so the claims have none)") for note in notes)
