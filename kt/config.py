@@ -344,13 +344,12 @@ class Settings:
         """One sentence per group of options set away from their defaults where they do nothing
         (a sweep's scratch job with the threshold of its transfer jobs; LPA's options under PA),
         and for motor babbling that fills the whole run. kt-run logs them as warnings."""
-        defaults = {**{f"transfer.{k}": v for k, v in asdict(TransferConfig()).items()},
-                    **{f"explorer.{k}": v for k, v in asdict(ExplorerConfig()).items()}}
+        defaults = _packaged_values()
         current = {**{f"transfer.{k}": v for k, v in asdict(self.transfer).items()},
                    **{f"explorer.{k}": v for k, v in asdict(self.explorer).items()}}
         said = []
         for keys, sentence in self._no_effect():
-            changed = [f"{key}={current[key]!r}" for key in keys if current[key] != defaults[key]]
+            changed = [f"{key}={current[key]!r}" for key in keys if current[key] not in defaults[key]]
             if changed:
                 said.append(sentence.format(options=", ".join(changed),
                                             verb="has" if len(changed) == 1 else "have"))
@@ -400,6 +399,31 @@ def register_schemas() -> None:
     from hydra.core.config_store import ConfigStore
 
     ConfigStore.instance().store(name="kt_schema", node=Settings)
+
+
+@functools.lru_cache(maxsize=None)
+def _packaged_values() -> dict:
+    """``{dotted key: values}`` of the transfer and explorer options: the schema's default and
+    every value a packaged transfer or explorer config, or a preset's top level, gives. A value
+    among them is not the user's doing (a preset's scratch job holds lpa.yaml's source_data)."""
+    from importlib.resources import files
+
+    from omegaconf import OmegaConf
+
+    values = {**{f"transfer.{k}": [v] for k, v in asdict(TransferConfig()).items()},
+              **{f"explorer.{k}": [v] for k, v in asdict(ExplorerConfig()).items()}}
+    conf = files("kt.conf")
+    for group in ("transfer", "explorer", "experiment"):
+        for path in conf.joinpath(group).iterdir():
+            if not path.name.endswith(".yaml"):
+                continue
+            data = OmegaConf.to_container(OmegaConf.load(str(path)))
+            sections = {group: data} if group != "experiment" else data
+            for section in ("transfer", "explorer"):
+                for key, value in ((sections or {}).get(section) or {}).items():
+                    if f"{section}.{key}" in values:
+                        values[f"{section}.{key}"].append(value)
+    return values
 
 
 def settings_from_config(cfg, overrides: Sequence[str] = ()) -> Settings:

@@ -76,6 +76,17 @@ def test_every_preset_condition_composes_and_its_sweep_names_only_known_conditio
 
 
 @pytest.mark.parametrize("experiment", group_options("experiment"))
+def test_no_condition_of_a_preset_warns_of_an_option_the_user_never_set(compose, experiment):
+    """A preset's scratch job holds the transfer YAML's source_data=correspondence, which the
+    schema's default is not: every paper sweep's scratch jobs warned that it had no effect."""
+    cfg = compose(f"experiment={experiment}")
+    for name in cfg.conditions:
+        chosen = cfg.copy()
+        chosen.condition = name
+        assert settings_from_config(chosen).ineffective_options() == [], (experiment, name)
+
+
+@pytest.mark.parametrize("experiment", group_options("experiment"))
 def test_kt_plot_knows_the_robot_pair_of_every_preset(compose, experiment):
     """kt.report.PAPER_ROBOTS decides which rows the paper's figures and claims use."""
     from kt.report import PAPER_ROBOTS
