@@ -189,8 +189,14 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         else:
             notes.append(f"{experiment} / {label} holds runs of {len(new)} configurations, which differ in "
                          f"{', '.join(differing)}: kept apart as {'; '.join(new)}")
+    frame = frame.copy()
+    # A run named by how it differs is no run of its (or its preset's) plain label: no claim uses
+    # it. The flag stays through a second prepare, which no longer sees what it differed from.
+    named = np.array([source in renamed and renamed[source] != label
+                      for source, label in zip(frame["source_file"], frame["label"])], dtype=bool)
+    before = frame["variant"].astype(bool).to_numpy() if "variant" in frame.columns else False
+    frame["variant"] = named | before
     if renamed:
-        frame = frame.copy()
         frame["label"] = [renamed.get(source, label) for source, label in zip(frame["source_file"], frame["label"])]
     return frame
 
@@ -228,8 +234,11 @@ def tolerance_text(frame, experiment=None, robot=None) -> str:
 
 
 def claim_rows(frame) -> pd.DataFrame:
-    """The rows the claims use: ``paper_rows`` evaluated at the paper's tolerance (or unrecorded)."""
+    """The rows the claims use: ``paper_rows`` evaluated at the paper's tolerance (or unrecorded),
+    without the variants ``_separate_configurations`` named (``lpa@900 explorer.k=5``)."""
     frame = paper_rows(frame)
+    if "variant" in frame.columns:
+        frame = frame[~frame["variant"].astype(bool)]
     if "tolerance" not in frame.columns:
         return frame
     return frame[frame["tolerance"].isna() | (frame["tolerance"] == PAPER_TOLERANCE)]

@@ -577,7 +577,13 @@ def test_runs_that_differ_from_their_presets_condition_are_variants_not_the_pape
     assert {k: c.measured for k, c in claims(load_all([tmp_path])).items()} == \
         {k: c.measured for k, c in paper.items()}
     alone = claims(load_all([tmp_path / "k5"]))  # only variants: no paper runs to check
-    assert alone["b"].verdict == report.MISSING
+    assert all(c.verdict == report.MISSING for c in alone.values()), alone  # g took lpa@180 explorer.k=5
+    # The preset's scratch beside k=5 transfers: no k=5 transfer is set against the k=3 scratch.
+    (tmp_path / "k5" / "fig3b" / "scratch" / "results.csv").unlink()
+    mixed = claims(load_all([tmp_path / "paper" / "fig3b" / "scratch", tmp_path / "k5"]))
+    assert all(c.verdict == report.MISSING for c in mixed.values()), mixed
+    twice, _ = report.prepare(report.prepare(load_all([tmp_path / "k5"]))[0])
+    assert twice["variant"].all()  # a second prepare keeps the flag
     _, notes = report.prepare(load_all([tmp_path / "k5"]))
     assert any(note.endswith("kept apart as lpa@180 explorer.k=5 (none of them is the preset's own, "
                              "so the claims have none)") for note in notes)
