@@ -138,10 +138,9 @@ class TransferConfig:
     method: str = "lpa"
     threshold: Optional[float] = None
     n_source: Optional[int] = None
-    # The transfer YAMLs say correspondence; none.yaml leaves this default. It stays: a run's
-    # config hash covers every field, so a new default here would make kt-run refuse to resume
-    # (as "another configuration") every transfer=none job of existing sweep folders.
-    source_data: str = "uniform"
+    # As the transfer YAMLs say, so Settings() in Python runs what kt-run runs; none.yaml keeps
+    # uniform (it has no effect there), the value its jobs' config hashes were made with.
+    source_data: str = "correspondence"
     source_spread: float = 0.05
     c_min: float = 0.001
     n_min: Optional[int] = None

@@ -35,18 +35,13 @@ def test_defaults_are_the_documented_run(settings_for):
     assert Settings().validate().seed == 0  # the schema's own defaults are valid too
 
 
-def test_schema_defaults_are_the_default_run_but_for_the_source_data(settings_for):
-    """A script building ``Settings()`` in Python runs what ``kt-run`` runs with no arguments,
-    except transfer.source_data (uniform in the schema, correspondence in the transfer YAMLs: see
-    TransferConfig), and the scratch run's hash is the one kt-run has always recorded for it."""
+def test_schema_defaults_are_the_default_run_and_scratch_hashes_stay(settings_for):
+    """A script building ``Settings()`` in Python runs what ``kt-run`` runs with no arguments (the
+    schema said source_data=uniform where both transfer YAMLs say correspondence: another run),
+    and a scratch run's config hash is the one kt-run has always recorded for it (resume)."""
     composed, schema = settings_for(), Settings()
     for group in ("explorer", "transfer", "schedule"):
-        expected = asdict(getattr(composed, group))
-        if group == "transfer":
-            assert expected.pop("source_data") == "correspondence"
-            assert asdict(schema.transfer).pop("source_data") == "uniform"
-        actual = {k: v for k, v in asdict(getattr(schema, group)).items() if k in expected}
-        assert actual == expected, group
+        assert asdict(getattr(schema, group)) == asdict(getattr(composed, group)), group
     assert settings_for("transfer=none").config_hash() == "2bf195e015462375"
 
 
