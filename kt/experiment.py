@@ -238,6 +238,30 @@ def _warn_if_renamed_arms(pair) -> None:
                     "" if len(changed) > 1 else "s", pair.name, pair.name)
 
 
+def _warn_if_trivial_tolerance(arm, tolerance: float) -> None:
+    """A tolerance as large as the workspace: every command reaches every test point (any two
+    positions of an arm lie within twice its reach of each other)."""
+    if tolerance >= 2 * arm.reach:
+        log.warning("evaluation.tolerance=%g m is at least the target's reach across (2 x %g m): any "
+                    "command lands within it of every test point, so the reaching rate is 1 from the "
+                    "start", tolerance, arm.reach)
+
+
+def _warn_if_source_limits_narrower(pair) -> None:
+    """The correspondences replay the target's commands on the source (q_s = q_t, METHOD.md): a
+    source joint whose limits do not hold the target's then replays commands it cannot make."""
+    source, target = pair.source.limits_array, pair.target.limits_array
+    if source.shape != target.shape:
+        return
+    for j, ((s_lo, s_hi), (t_lo, t_hi)) in enumerate(zip(source, target)):
+        if s_lo > t_lo or s_hi < t_hi:
+            log.warning("robot.source.joint_limits[%d]=[%g, %g] does not hold robot.target.joint_limits[%d]="
+                        "[%g, %g]: the correspondences replay the target's commands on the source "
+                        "(q_s = q_t), so some are replays of commands outside the source's limits",
+                        j, s_lo, s_hi, j, t_lo, t_hi)
+            return
+
+
 def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns)."""
     for sentence in settings.ineffective_options():  # e.g. the scratch job of a threshold sweep
@@ -262,6 +286,9 @@ def run(settings: Settings, progress=None) -> list[dict]:
         log.warning("evaluation.spacing=%g m is finer than the joint grid the test points come from "
                     "(%d positions) can fill: %d test points, one per grid position rather than one "
                     "per cell", settings.evaluation.spacing, grid, len(points))
+    _warn_if_trivial_tolerance(target, settings.evaluation.tolerance)
+    if settings.transfer.method != "none":
+        _warn_if_source_limits_narrower(pair)
     if cfg.noise > WIDE_NOISE:
         log.warning("explorer.noise=%g is a standard deviation of %g joint ranges: most commands are "
                     "clipped to a joint limit (the default is 0.05)", cfg.noise, cfg.noise)

@@ -573,6 +573,27 @@ def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(setting
     assert said[1].startswith("explorer.noise=3 is a standard deviation of 3 joint ranges")
 
 
+def test_a_tolerance_wider_than_the_arm_and_narrower_source_limits_are_named_in_warnings(settings_for,
+                                                                                         caplog):
+    """A 3 mm arm with the 1 cm tolerance reached every test point with an empty model; source
+    limits that do not hold the target's make impossible replays (q_s = q_t), silently."""
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=none"))
+        run(settings_for(*SMALL, "transfer=none", "robot.name=tiny", "robot.source.lengths=[0.001,0.001]",
+                         "robot.target.lengths=[0.002,0.001]"))
+        run(settings_for(*SMALL, "robot.name=narrow", "robot.source.joint_limits=[[-0.5,0],[0.4,1.0]]"))
+        run(settings_for(*SMALL, "transfer=none", "robot.name=narrow",
+                         "robot.source.joint_limits=[[-0.5,0],[0.4,1.0]]"))  # nothing is replayed
+    said = [r.getMessage() for r in caplog.records if r.getMessage().startswith(("evaluation.tolerance",
+                                                                                   "robot.source"))]
+    assert said == [
+        "evaluation.tolerance=0.01 m is at least the target's reach across (2 x 0.003 m): any command "
+        "lands within it of every test point, so the reaching rate is 1 from the start",
+        "robot.source.joint_limits[0]=[-0.5, 0] does not hold robot.target.joint_limits[0]=[-1.5708, 0]: "
+        "the correspondences replay the target's commands on the source (q_s = q_t), so some are "
+        "replays of commands outside the source's limits"], said
+
+
 def test_a_spacing_finer_than_the_joint_grid_is_named_in_a_warning(settings_for, caplog):
     """Below the grid's own resolution the test points stop being one per cell."""
     with caplog.at_level("WARNING", logger="kt"):
