@@ -316,15 +316,18 @@ def seed_counts(frame) -> pd.DataFrame:
 
 
 def under_seeded(frame) -> list[tuple[str, str, int, int]]:
-    """``(experiment, label, seeds, most)`` for conditions with fewer seeds than the most-seeded
-    condition of the same experiment."""
+    """``(condition, label, seeds, most)`` for conditions with fewer seeds than the most-seeded
+    condition of the same experiment and robot; ``condition`` is the experiment, with the robot
+    in brackets when the experiment holds runs of several."""
     counts = seed_counts(frame)
+    robots = counts.groupby("experiment")["robot"].nunique()
     found = []
-    for experiment, group in counts.groupby("experiment", sort=True):
+    for (experiment, robot), group in counts.groupby(["experiment", "robot"], sort=True):
         most = int(group["seeds"].max())
+        name = experiment if robots[experiment] == 1 else f"{experiment} ({robot})"
         for row in group.itertuples():
             if row.seeds < most:
-                found.append((experiment, row.label, int(row.seeds), most))
+                found.append((name, row.label, int(row.seeds), most))
     return found
 
 
@@ -920,6 +923,11 @@ def experiment_table(frame, experiment, robot) -> str:
         for t in times + [total]:
             found = rate_at(frame, experiment, label, t, robot)
             row.append("—" if found is None else _fmt_stat(*found[:2]))
+        if row[-1] == "—":  # a shorter run: its own final, with its time
+            end = float(_select(frame, experiment, robot, label)["time"].max())
+            found = rate_at(frame, experiment, label, end, robot)
+            if found is not None:
+                row[-1] = f"{_fmt_stat(*found[:2])} (at {end:g} s)"
         for column in extra:
             values = per_seed(frame, experiment, label, column, robot)
             row.append("—" if values.empty else _fmt_series(values).rsplit(" (n=", 1)[0])

@@ -481,7 +481,11 @@ def test_a_shorter_run_shows_no_value_at_the_longer_runs_end(tmp_path):
     assert report.paired_difference(frame, "custom", "lpa@180", 480.0).n == 1
     table = report.experiment_table(frame, "custom", "two_link")
     scratch_row = next(line for line in table.splitlines() if line.startswith("| scratch "))
-    assert scratch_row.split("|")[-4].strip() == "—"  # the final (1000 s) column
+    header = [cell.strip() for cell in table.splitlines()[0].split("|")]
+    cells = [cell.strip() for cell in scratch_row.split("|")]
+    assert cells[header.index("960 s")] == "—"  # no value carried past its end
+    # The final (1000 s) column: not the 1000 s value it does not have, but its own final, timed.
+    assert cells[header.index("final (1000 s)")] == "0.197 (1 seed) (at 480 s)"
 
 
 def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
@@ -587,3 +591,12 @@ def test_runs_that_differ_from_their_presets_condition_are_variants_not_the_pape
     _, notes = report.prepare(load_all([tmp_path / "k5"]))
     assert any(note.endswith("kept apart as lpa@180 explorer.k=5 (none of them is the preset's own, "
                              "so the claims have none)") for note in notes)
+
+
+def test_a_partial_sweep_is_counted_per_robot_and_names_it(tmp_path):
+    """Two robots in one experiment: seeds were counted over both, and the notes did not say which."""
+    write_condition(tmp_path, "custom", "lpa@180", scratch_rate, seeds=range(3), robot="a")
+    write_condition(tmp_path / "b", "custom", "lpa@180", scratch_rate, seeds=range(1), robot="b")
+    write_condition(tmp_path / "b", "custom", "scratch", scratch_rate, seeds=range(2), robot="b")
+    frame, _ = report.prepare(load_all([tmp_path]))
+    assert report.under_seeded(frame) == [("custom (b)", "lpa@180", 1, 2)]
