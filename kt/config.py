@@ -371,16 +371,7 @@ class Settings:
             data["transfer"] = {"method": "none"}
             data["schedule"].pop("transfer_at")
             data["robot"].pop("source")
-        flat = {}
-
-        def walk(prefix: str, value) -> None:
-            if isinstance(value, dict):
-                for key, inner in value.items():
-                    walk(f"{prefix}{key}.", inner)
-            else:
-                flat[prefix[:-1]] = value
-
-        walk("", data)
+        flat = _flatten(data)
         for keys, _ in self._no_effect():
             for key in keys:
                 flat.pop(key, None)
@@ -392,6 +383,17 @@ class Settings:
         data.pop("conditions")
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _flatten(data: dict, prefix: str = "") -> dict:
+    """Nested dicts as one ``{"dotted.key": value}`` dict (lists are values)."""
+    flat = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
 
 
 def register_schemas() -> None:
@@ -464,16 +466,7 @@ def _check_condition_overrides(cfg, name: str, condition: dict, overrides: Seque
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
 
-    fixed = {}
-
-    def walk(prefix: str, value) -> None:
-        if isinstance(value, dict):
-            for key, inner in value.items():
-                walk(f"{prefix}{key}.", inner)
-        else:
-            fixed[prefix[:-1]] = value
-
-    walk("", condition)
+    fixed = _flatten(condition)
     for override in OverridesParser.create().parse_overrides(list(overrides)):
         key = override.key_or_group
         # A group option (transfer=pa) names its method; its other keys are the option's defaults,
