@@ -138,7 +138,8 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     others = [lab for lab in labels if lab != report.REFERENCE]
     colors = {**_qualitative_colors(others), **(colors or {}), report.REFERENCE: "black"}
     stats = report.curve_stats(frame, experiment, robot)
-    many = len(labels) > 7
+    # Many curves, or long names (variants: 'lpa@180 explorer.k=5'), get the legend beside the axes.
+    many = len(labels) > 7 or max(map(len, labels), default=0) > 24
     figure = _new_figure(9.5 if many else 7.0, 4.8)
     ax = figure.add_subplot()
     counts = [int(table.at[label, "seeds"]) for label in labels]

@@ -600,3 +600,14 @@ def test_a_partial_sweep_is_counted_per_robot_and_names_it(tmp_path):
     write_condition(tmp_path / "b", "custom", "scratch", scratch_rate, seeds=range(2), robot="b")
     frame, _ = report.prepare(load_all([tmp_path]))
     assert report.under_seeded(frame) == [("custom (b)", "lpa@180", 1, 2)]
+
+
+def test_long_curve_names_put_the_legend_beside_the_axes(tmp_path):
+    """Variant labels covered most of the curves with the legend inside the axes."""
+    for label in ("scratch", "lpa@180 transfer.source_data=uniform"):
+        write_condition(tmp_path, "custom", label, scratch_rate, seeds=range(2))
+    frame, _ = report.prepare(load_all([tmp_path]))
+    figure = plot.custom_figure(frame, "custom", "two_link")
+    ax = figure.axes[0]
+    assert ax.get_legend().get_bbox_to_anchor().transformed(ax.transAxes.inverted()).x0 > 1.0
+    assert figure.get_figwidth() > 7.0
