@@ -815,6 +815,26 @@ CLAIM_SECTIONS = (
 )
 
 
+# The experiments each claims section reads, for its seed count.
+SECTION_EXPERIMENTS = {"Two-link (Fig. 3)": ("fig3a", "fig3b"), "Three-link (Fig. 4)": ("fig4",),
+                       "Thresholds (Fig. 5)": ("fig5",),
+                       "Three-link with uniform source data (fig4_uniform)": ("fig4_uniform",)}
+PAPER_SEEDS = 10  # the paper averages 10 runs per curve
+
+
+def few_seeds(frame, title) -> str | None:
+    """A sentence when the verdicts of section ``title`` rest on fewer seeds than the paper's."""
+    counts = {experiment: _select(frame, experiment).groupby("label")["seed"].nunique()
+              for experiment in SECTION_EXPERIMENTS.get(title, ())}
+    counts = {experiment: seeds for experiment, seeds in counts.items() if len(seeds)}
+    if not counts or min(seeds.min() for seeds in counts.values()) >= PAPER_SEEDS:
+        return None
+    said = [f"{experiment} {lo}" if lo == hi else f"{experiment} {lo}-{hi}"
+            for experiment, (lo, hi) in ((e, (int(c.min()), int(c.max()))) for e, c in counts.items())]
+    return (f"Seeds per condition behind these verdicts: {', '.join(said)}, where the paper averages "
+            f"{PAPER_SEEDS}; read verdicts from so few runs as indicative.")
+
+
 def check_claims(frame, claims) -> list[Claim]:
     """Evaluate a claims table; absent data gives a ``not measured`` row, never an exception."""
     checked = []
@@ -989,6 +1009,8 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
                   _md_table(["", "claim", "paper says", "kt measured", "verdict"],
                             [[c.key, c.claim, c.paper, c.measured, f"**{c.verdict}**"]
                              for c in checked]), ""]
+        if caution := few_seeds(frame, title):
+            lines += [caution, ""]
         if title.startswith("Thresholds"):
             lines += ["Reuse fraction (share of source data kept) per threshold:", "",
                       _reuse_table(frame), ""]

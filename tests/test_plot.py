@@ -611,3 +611,17 @@ def test_long_curve_names_put_the_legend_beside_the_axes(tmp_path):
     ax = figure.axes[0]
     assert ax.get_legend().get_bbox_to_anchor().transformed(ax.transAxes.inverted()).x0 > 1.0
     assert figure.get_figwidth() > 7.0
+
+
+def test_verdicts_from_fewer_seeds_than_the_papers_say_so(tmp_path):
+    """One seed per condition gave 'reproduced' with nothing but '(n=1)' deep in a cell."""
+    write_fig3(tmp_path / "ten")
+    assert "read verdicts from so few runs" not in report.build_report(load_all([tmp_path / "ten"]))
+    for experiment in ("fig3a", "fig3b"):
+        for label in ("scratch", "pa@60" if experiment == "fig3a" else "lpa@180"):
+            write_condition(tmp_path / "few", experiment, label, scratch_rate, seeds=range(2 if label == "scratch" else 1),
+                            transfer="none" if label == "scratch" else label[:label.index("@")],
+                            transfer_at=None if label == "scratch" else float(label.split("@")[1]))
+    text = report.build_report(load_all([tmp_path / "few"]))
+    assert ("Seeds per condition behind these verdicts: fig3a 1-2, fig3b 1-2, where the paper averages "
+            "10; read verdicts from so few runs as indicative.") in text
