@@ -254,7 +254,7 @@ def _warn_if_source_limits_narrower(pair) -> None:
     if source.shape != target.shape:
         return
     for j, ((s_lo, s_hi), (t_lo, t_hi)) in enumerate(zip(source, target)):
-        if s_lo > t_lo or s_hi < t_hi:
+        if s_lo > t_lo + 1e-6 or s_hi < t_hi - 1e-6:  # a micro-radian: pi/2 typed as 1.5707963
             log.warning("robot.source.joint_limits[%d]=[%g, %g] does not hold robot.target.joint_limits[%d]="
                         "[%g, %g]: the correspondences replay the target's commands on the source "
                         "(q_s = q_t), so some are replays of commands outside the source's limits",

@@ -138,15 +138,15 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     others = [lab for lab in labels if lab != report.REFERENCE]
     colors = {**_qualitative_colors(others), **(colors or {}), report.REFERENCE: "black"}
     stats = report.curve_stats(frame, experiment, robot)
+    counts = [int(table.at[label, "seeds"]) for label in labels]
+    names = [label if n == max(counts) else f"{label} (n={n})" for label, n in zip(labels, counts)]
     # Many curves, or long names (variants: 'lpa@180 explorer.k=5'), get the legend beside the axes.
-    many = len(labels) > 7 or max(map(len, labels), default=0) > 24
+    many = len(labels) > 7 or max(map(len, names), default=0) > 24
     figure = _new_figure(9.5 if many else 7.0, 4.8)
     ax = figure.add_subplot()
-    counts = [int(table.at[label, "seeds"]) for label in labels]
-    for label, n in zip(labels, counts):
+    for label, name in zip(labels, names):  # "(n=N)": an under-seeded condition
         curve = stats[stats["label"] == label].sort_values("time")
         spread = curve["std"].fillna(0.0)
-        name = label if n == max(counts) else f"{label} (n={n})"  # an under-seeded condition
         ax.plot(curve["time"], curve["mean"], color=colors[label], lw=1.8,
                 ls=(styles or {}).get(label, "-"), label=name)
         ax.fill_between(curve["time"], curve["mean"] - spread, curve["mean"] + spread,

@@ -162,13 +162,16 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     renamed = {}
     for (experiment, robot, label), group in files.groupby(["experiment", "robot", "label"]):
         recorded = group["settings"].fillna("")
-        if (recorded == "").any():
+        preset = preset_settings(experiment).get(label) if PAPER_ROBOTS.get(experiment) == robot else None
+        # Files that recorded no settings (older kt, hand-made): beside a preset each other file
+        # is still compared with it; without one, the group cannot be told apart at all.
+        known = recorded != ""
+        if not known.any() or (preset is None and not known.all()):
             continue
-        parsed = {source: json.loads(text) for source, text in zip(group["source_file"], recorded)}
+        parsed = {source: json.loads(text) for source, text in zip(group["source_file"][known], recorded[known])}
         # Keys some files lack (an option that does nothing there, a field another kt version
         # did not have) say nothing about a difference: only keys every file recorded count.
         keys = sorted(set.intersection(*(set(p) for p in parsed.values())))
-        preset = preset_settings(experiment).get(label) if PAPER_ROBOTS.get(experiment) == robot else None
         if preset is not None:  # a paper preset's condition: what differs from the preset's own
             differing = sorted({key for key in keys if key in preset
                                 for p in parsed.values() if p[key] != preset[key]})
@@ -194,7 +197,7 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     # it. The flag stays through a second prepare, which no longer sees what it differed from.
     named = np.array([source in renamed and renamed[source] != label
                       for source, label in zip(frame["source_file"], frame["label"])], dtype=bool)
-    before = frame["variant"].astype(bool).to_numpy() if "variant" in frame.columns else False
+    before = frame["variant"].fillna(False).astype(bool).to_numpy() if "variant" in frame.columns else False
     frame["variant"] = named | before
     if renamed:
         frame["label"] = [renamed.get(source, label) for source, label in zip(frame["source_file"], frame["label"])]
@@ -238,7 +241,7 @@ def claim_rows(frame) -> pd.DataFrame:
     without the variants ``_separate_configurations`` named (``lpa@900 explorer.k=5``)."""
     frame = paper_rows(frame)
     if "variant" in frame.columns:
-        frame = frame[~frame["variant"].astype(bool)]
+        frame = frame[~frame["variant"].fillna(False).astype(bool)]
     if "tolerance" not in frame.columns:
         return frame
     return frame[frame["tolerance"].isna() | (frame["tolerance"] == PAPER_TOLERANCE)]
@@ -824,8 +827,7 @@ PAPER_SEEDS = 10  # the paper averages 10 runs per curve
 
 def few_seeds(frame, title) -> str | None:
     """A sentence when the verdicts of section ``title`` rest on fewer seeds than the paper's."""
-    counts = {experiment: _select(frame, experiment).groupby("label")["seed"].nunique()
-              for experiment in SECTION_EXPERIMENTS.get(title, ())}
+    counts = {experiment: _claim_seeds(frame, experiment) for experiment in SECTION_EXPERIMENTS.get(title, ())}
     counts = {experiment: seeds for experiment, seeds in counts.items() if len(seeds)}
     if not counts or min(seeds.min() for seeds in counts.values()) >= PAPER_SEEDS:
         return None
@@ -833,6 +835,17 @@ def few_seeds(frame, title) -> str | None:
             for experiment, (lo, hi) in ((e, (int(c.min()), int(c.max()))) for e, c in counts.items())]
     return (f"Seeds per condition behind these verdicts: {', '.join(said)}, where the paper averages "
             f"{PAPER_SEEDS}; read verdicts from so few runs as indicative.")
+
+
+def _claim_seeds(frame, experiment) -> pd.Series:
+    """Per label the claims read (the preset's, where present), its seeds paired with scratch's:
+    the n behind a paired difference (a label's own seeds for scratch itself)."""
+    rows = _select(frame, experiment)
+    seeds = {label: set(group["seed"]) for label, group in rows.groupby("label")}
+    labels = [label for label in EXPECTED_LABELS.get(experiment, []) if label in seeds] or list(seeds)
+    reference = seeds.get(REFERENCE)
+    return pd.Series({label: len(seeds[label] & reference if reference and label != REFERENCE else seeds[label])
+                      for label in labels}, dtype=int)
 
 
 def check_claims(frame, claims) -> list[Claim]:
@@ -947,7 +960,7 @@ def experiment_table(frame, experiment, robot) -> str:
             end = float(_select(frame, experiment, robot, label)["time"].max())
             found = rate_at(frame, experiment, label, end, robot)
             if found is not None:
-                row[-1] = f"{_fmt_stat(*found[:2])} (at {end:g} s)"
+                row[-1] = f"{_fmt_stat(*found[:2])}, at {end:g} s"
         for column in extra:
             values = per_seed(frame, experiment, label, column, robot)
             row.append("—" if values.empty else _fmt_series(values).rsplit(" (n=", 1)[0])

@@ -485,7 +485,7 @@ def test_a_shorter_run_shows_no_value_at_the_longer_runs_end(tmp_path):
     cells = [cell.strip() for cell in scratch_row.split("|")]
     assert cells[header.index("960 s")] == "—"  # no value carried past its end
     # The final (1000 s) column: not the 1000 s value it does not have, but its own final, timed.
-    assert cells[header.index("final (1000 s)")] == "0.197 (1 seed) (at 480 s)"
+    assert cells[header.index("final (1000 s)")] == "0.197 (1 seed), at 480 s"
 
 
 def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
@@ -625,3 +625,47 @@ def test_verdicts_from_fewer_seeds_than_the_papers_say_so(tmp_path):
     text = report.build_report(load_all([tmp_path / "few"]))
     assert ("Seeds per condition behind these verdicts: fig3a 1-2, fig3b 1-2, where the paper averages "
             "10; read verdicts from so few runs as indicative.") in text
+
+
+def test_the_seed_caution_counts_the_pairs_the_verdicts_use(tmp_path):
+    """Paired with scratch, lpa@900 on seeds 8-17 against scratch on 0-9 is n=2 (no caution was
+    given); a one-seed label the claims never read gave a false one."""
+    times = [float(t) for t in range(0, 5000, 600)] + [5000.0]
+
+    def flat(t, seed):
+        return 0.5
+    common = dict(robot="three_link", times=times)
+    write_condition(tmp_path / "a", "fig4", "scratch", flat, **common)
+    write_condition(tmp_path / "a", "fig4", "lpa@900", flat, transfer="lpa", transfer_at=900.0,
+                    accuracy=0.93, reuse=1.0, **common)
+    write_condition(tmp_path / "a", "fig4", "lpa@600", flat, transfer="lpa", transfer_at=600.0,
+                    seeds=range(1), **common)
+    assert "read verdicts from so few" not in report.build_report(load_all([tmp_path / "a"]))
+    write_condition(tmp_path / "b", "fig4", "scratch", flat, **common)
+    write_condition(tmp_path / "b", "fig4", "lpa@900", flat, transfer="lpa", transfer_at=900.0,
+                    accuracy=0.93, reuse=1.0, seeds=range(8, 18), **common)
+    assert "behind these verdicts: fig4 2-10, where" in report.build_report(load_all([tmp_path / "b"]))
+
+
+def test_variants_are_found_beside_paper_runs_that_recorded_no_settings(tmp_path):
+    """Older paper runs without recorded settings made the whole group unreadable: k=5 runs were
+    pooled with them, silently (claim b: +0.075, n=20, instead of +0.200, n=10)."""
+    from kt.config import preset_settings
+
+    write_fig3(tmp_path / "paper")  # no settings recorded
+    alone = claims(load_all([tmp_path / "paper"]))
+    write_condition(tmp_path / "k5", "fig3b", "scratch", scratch_rate, seeds=range(10, 20))
+    write_condition(tmp_path / "k5", "fig3b", "lpa@180", transfer_rate(180, -0.05, -0.05), transfer="lpa",
+                    transfer_at=180.0, accuracy=0.97, reuse=1.0, seeds=range(10, 20))
+    for results in (tmp_path / "k5").rglob("results.csv"):
+        rows = load_all([results])
+        science = {**preset_settings("fig3b")[rows["label"].iloc[0]], "explorer.k": 5}
+        write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
+                      config_hash="test", meta={"settings": science})
+    frame, notes = report.prepare(load_all([tmp_path]))
+    assert {"lpa@180 explorer.k=5", "scratch explorer.k=5"} <= set(frame["label"])
+    assert claims(load_all([tmp_path]))["b"].measured == alone["b"].measured
+    # A prepared frame beside unprepared rows (no variant flag yet): the latter are no variants.
+    raw = load_all([tmp_path / "paper"])
+    mixed = pd.concat([frame[frame["experiment"] == "fig3a"], raw[raw["experiment"] == "fig3b"]])
+    assert len(report.claim_rows(report.prepare(mixed)[0])) == len(mixed)
