@@ -152,8 +152,10 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
 def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     """Runs of one (experiment, robot, label) whose recorded settings differ (a sweep over a key
     the label does not show, such as ``transfer.source_data`` or ``explorer.k``) get the keys
-    that differ appended to their label, so no curve averages two configurations. Only when
-    every file of the group recorded its settings (``results.json`` holds them since this was added)."""
+    that differ appended to their label, so no curve averages two configurations; runs of a
+    paper preset's condition are compared with the preset's own settings instead (``variant``
+    marks the renamed). Files without recorded settings (``results.json`` holds them since this
+    was added) keep their label, and a group with one is compared only against a preset."""
     if "settings" not in frame.columns:
         return frame
     from kt.config import preset_settings  # composes the packaged presets: only when needed
@@ -810,29 +812,24 @@ UNIFORM_CLAIMS = (
      functools.partial(_claim_fig4_accuracy, experiment="fig4_uniform")),
 )
 
+# (title, the experiments its claims read, the claims)
 CLAIM_SECTIONS = (
-    ("Two-link (Fig. 3)", TWO_LINK_CLAIMS),
-    ("Three-link (Fig. 4)", THREE_LINK_CLAIMS),
-    ("Thresholds (Fig. 5)", FIG5_CLAIMS),
-    ("Three-link with uniform source data (fig4_uniform)", UNIFORM_CLAIMS),
+    ("Two-link (Fig. 3)", ("fig3a", "fig3b"), TWO_LINK_CLAIMS),
+    ("Three-link (Fig. 4)", ("fig4",), THREE_LINK_CLAIMS),
+    ("Thresholds (Fig. 5)", ("fig5",), FIG5_CLAIMS),
+    ("Three-link with uniform source data (fig4_uniform)", ("fig4_uniform",), UNIFORM_CLAIMS),
 )
-
-
-# The experiments each claims section reads, for its seed count.
-SECTION_EXPERIMENTS = {"Two-link (Fig. 3)": ("fig3a", "fig3b"), "Three-link (Fig. 4)": ("fig4",),
-                       "Thresholds (Fig. 5)": ("fig5",),
-                       "Three-link with uniform source data (fig4_uniform)": ("fig4_uniform",)}
 PAPER_SEEDS = 10  # the paper averages 10 runs per curve
 
 
-def few_seeds(frame, title) -> str | None:
-    """A sentence when the verdicts of section ``title`` rest on fewer seeds than the paper's."""
-    counts = {experiment: _claim_seeds(frame, experiment) for experiment in SECTION_EXPERIMENTS.get(title, ())}
+def few_seeds(frame, experiments) -> str | None:
+    """A sentence when the verdicts on ``experiments`` rest on fewer seeds than the paper's."""
+    counts = {experiment: _claim_seeds(frame, experiment) for experiment in experiments}
     counts = {experiment: seeds for experiment, seeds in counts.items() if len(seeds)}
     if not counts or min(seeds.min() for seeds in counts.values()) >= PAPER_SEEDS:
         return None
-    said = [f"{experiment} {lo}" if lo == hi else f"{experiment} {lo}-{hi}"
-            for experiment, (lo, hi) in ((e, (int(c.min()), int(c.max()))) for e, c in counts.items())]
+    said = [f"{experiment} {seeds.min()}" + ("" if seeds.min() == seeds.max() else f"-{seeds.max()}")
+            for experiment, seeds in counts.items()]
     return (f"Seeds per condition behind these verdicts: {', '.join(said)}, where the paper averages "
             f"{PAPER_SEEDS}; read verdicts from so few runs as indicative.")
 
@@ -864,7 +861,7 @@ def check_claims(frame, claims) -> list[Claim]:
 def all_claims(frame) -> list[Claim]:
     """Every claim of every section, checked against prepared rows."""
     frame = claim_rows(prepare(frame)[0])
-    return [c for _, claims in CLAIM_SECTIONS for c in check_claims(frame, claims)]
+    return [c for _, _, claims in CLAIM_SECTIONS for c in check_claims(frame, claims)]
 
 
 # --------------------------------------------------------------------------- negative transfer
@@ -1016,13 +1013,13 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
                   experiment_table(frame, experiment, robot), ""]
     lines += ["## Claims check", ""]
     frame = claim_rows(frame)
-    for title, claims in CLAIM_SECTIONS:
+    for title, experiments_read, claims in CLAIM_SECTIONS:
         checked = check_claims(frame, claims)
         lines += [f"### {title}", "",
                   _md_table(["", "claim", "paper says", "kt measured", "verdict"],
                             [[c.key, c.claim, c.paper, c.measured, f"**{c.verdict}**"]
                              for c in checked]), ""]
-        if caution := few_seeds(frame, title):
+        if caution := few_seeds(frame, experiments_read):
             lines += [caution, ""]
         if title.startswith("Thresholds"):
             lines += ["Reuse fraction (share of source data kept) per threshold:", "",
