@@ -381,6 +381,10 @@ class Settings:
         """A stable hash of everything that decides the results (not the label alone)."""
         data = asdict(self)
         data.pop("conditions")
+        if self.transfer.method == "none":
+            # No effect without a transfer; scratch jobs have always been hashed with uniform
+            # (none.yaml), so Settings() in Python hashes as kt-run does whatever it says here.
+            data["transfer"]["source_data"] = "uniform"
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -43,6 +43,8 @@ def test_schema_defaults_are_the_default_run_and_scratch_hashes_stay(settings_fo
     for group in ("explorer", "transfer", "schedule"):
         assert asdict(getattr(schema, group)) == asdict(getattr(composed, group)), group
     assert settings_for("transfer=none").config_hash() == "2bf195e015462375"
+    scratch = Settings(transfer=TransferConfig(method="none", threshold=None)).validate()
+    assert scratch.config_hash() == "2bf195e015462375"  # source_data has no effect there
 
 
 @pytest.mark.parametrize("robot", group_options("robot"))
