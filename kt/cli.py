@@ -227,8 +227,21 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     return results
 
 
+def _leave_ctrl_c_to_the_parent() -> None:
+    """In a joblib (loky) worker, ignore Ctrl-C: the terminal sends it to the whole process group,
+    and each worker printed its own KeyboardInterrupt traceback under kt-run's one line. The
+    parent stops the sweep and kills its workers; results are written whole at a job's end, so a
+    killed job leaves none."""
+    import multiprocessing
+    import signal
+
+    if multiprocessing.current_process().name.startswith("LokyProcess"):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 @hydra.main(version_base="1.3", config_path="pkg://kt.conf", config_name="config")
 def _hydra_entry(cfg: DictConfig) -> str:
+    _leave_ctrl_c_to_the_parent()
     output_dir = Path(HydraConfig.get().runtime.output_dir)
     path = run_job(cfg, output_dir)
     if HydraConfig.get().mode.name == "RUN":

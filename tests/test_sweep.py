@@ -267,6 +267,41 @@ def test_kill_9_of_the_process_group_then_rerun_completes_identically(tmp_path, 
     assert not list(sweep.glob(f"{LEDGER_PREFIX}*")), "a progress ledger was left behind"
 
 
+def test_ctrl_c_of_a_joblib_sweep_is_one_line_and_the_rerun_completes_identically(tmp_path,
+                                                                                 reference):
+    """Ctrl-C reaches the whole process group: the workers leave it to the parent (now and then
+    a busy worker printed a KeyboardInterrupt traceback), which says one line, exits 130 and
+    leaves no worker behind; the rerun completes the sweep with the uninterrupted bytes."""
+    sweep = tmp_path / "sweep"
+    args = [_kt_run(), "-m", "seed=range(6)", *TINY, f"hydra.sweep.dir={sweep}",
+            "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    process = subprocess.Popen(args, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not completed(sweep) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    if process.poll() is not None:
+        pytest.fail(f"the sweep ended before the interrupt:\n{process.stdout.read()[-2000:]}")
+    os.killpg(process.pid, signal.SIGINT)
+    output = process.communicate(timeout=60)[0]
+    assert process.returncode == 130, output[-2000:]
+    assert "kt-run: interrupted; jobs that had not finished wrote no results" in output
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output[-3000:]
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # the workers and loky's resource tracker are gone
+        try:
+            os.killpg(process.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("a process of the interrupted sweep is still running")
+    for path in sweep.glob("*/results.csv"):
+        assert len(read_results(path)) == ROWS
+    kt(tmp_path, sweep, "seed=range(6)")
+    assert results_bytes(sweep, range(6)) == reference
+
+
 def test_count_sweep_jobs_follows_the_basic_sweeper():
     def config(task, params=None, target="hydra._internal.core_plugins.basic_sweeper.BasicSweeper"):
         return OmegaConf.create({"hydra": {"sweeper": {"_target_": target, "max_batch_size": None,
