@@ -149,6 +149,10 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     return frame.sort_values(_KEY).reset_index(drop=True), notes
 
 
+# Recorded settings that do not make another configuration (see _separate_configurations).
+SAME_CURVE_KEYS = frozenset({"schedule.duration"})
+
+
 def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     """Runs of one (experiment, robot, label) whose recorded settings differ (a sweep over a key
     the label does not show, such as ``transfer.source_data`` or ``explorer.k``) get the keys
@@ -173,7 +177,9 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"][known], recorded[known])}
         # Keys some files lack (an option that does nothing there, a field another kt version
         # did not have) say nothing about a difference: only keys every file recorded count.
-        keys = sorted(set.intersection(*(set(p) for p in parsed.values())))
+        # A run's length is none either: a shorter run is the longer one's first part (same
+        # seed, same rows up to its end), so runs of 300 s and 600 s make one curve.
+        keys = sorted(set.intersection(*(set(p) for p in parsed.values())) - SAME_CURVE_KEYS)
         if preset is not None:  # a paper preset's condition: what differs from the preset's own
             differing = sorted({key for key in keys if key in preset
                                 for p in parsed.values() if p[key] != preset[key]})

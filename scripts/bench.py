@@ -45,7 +45,9 @@ What is measured (every timing goes through the code ``kt-run`` uses):
 6. Memory latency: nanoseconds per dependent load (a pointer chase) in working sets of 256 KB,
    4 MB and 64 MB. A query walks ~20 tree levels whose rows depend on each other; at 10^3 samples
    they sit in the first-level cache, at 10^6 most of the lower levels come from memory, so this
-   row is the context of the flatness row.
+   row is the context of the flatness row. It is measured twice: with the transparent huge pages
+   numpy asks Linux for (as kt's arrays get them), and with them off, which adds the cost of
+   translating addresses (TLB misses) to that of the memory itself.
 7. With ``--reproduce``: the wall time of ``make reproduce OUT=<tmpdir>`` (start-up included; run
    as ``make -o .venv/.installed reproduce`` so that a stamp older than pyproject.toml does not
    reinstall the environment during the measurement).
@@ -439,10 +441,14 @@ def eval_measure(arm, model, n_points, repeats, rng, brute_points=500):
             "n_points": n_points, "spacing": spacing}
 
 
-def memory_latency(sizes_mb=(0.25, 4.0, 64.0), loads=2_000_000, repeats=3) -> dict:
+def memory_latency(sizes_mb=(0.25, 4.0, 64.0), loads=2_000_000, repeats=3,
+                   huge_pages: bool = True) -> dict:
     """Nanoseconds per dependent load (a pointer chase through a random cycle) in working sets of
-    ``sizes_mb``: what a tree level costs when its row is not in cache."""
+    ``sizes_mb``: what a tree level costs when its row is not in cache. numpy asks Linux for
+    transparent huge pages for large arrays (madvise); ``huge_pages=False`` turns that off for
+    these arrays, to see how much of the cost is address translation (TLB misses)."""
     from numba import njit
+    from numpy._core import multiarray
 
     @njit(cache=False)
     def chase(following, steps):
@@ -453,13 +459,18 @@ def memory_latency(sizes_mb=(0.25, 4.0, 64.0), loads=2_000_000, repeats=3) -> di
 
     out = {}
     rng = np.random.default_rng(0)
-    for mb in sizes_mb:
-        n = int(mb * 2**20 / 8)
-        order = rng.permutation(n)
-        following = np.empty(n, dtype=np.int64)
-        following[order] = np.roll(order, 1)
-        chase(following, 1000)
-        out[mb] = [timed(chase, following, loads) / loads * 1e9 for _ in range(repeats)]
+    was = multiarray._get_madvise_hugepage()
+    multiarray._set_madvise_hugepage(huge_pages)
+    try:
+        for mb in sizes_mb:
+            n = int(mb * 2**20 / 8)
+            order = rng.permutation(n)
+            following = np.empty(n, dtype=np.int64)
+            following[order] = np.roll(order, 1)
+            chase(following, 1000)
+            out[mb] = [timed(chase, following, loads) / loads * 1e9 for _ in range(repeats)]
+    finally:
+        multiarray._set_madvise_hugepage(was)
     return out
 
 
@@ -698,6 +709,11 @@ def build_table(results, args) -> list[str]:
         parts = [f"{fmt(np.median(v), 'ns')} at {mb:g} MB" for mb, v in latency.items()]
         add("memory latency: one dependent load (pointer chase) in a working set of", median=None,
             spread_text=", ".join(parts), goal_text="(context for flatness)")
+    small_pages = results.get("latency_small_pages")
+    if small_pages:
+        parts = [f"{fmt(np.median(v), 'ns')} at {mb:g} MB" for mb, v in small_pages.items()]
+        add("memory latency as above, numpy's huge pages off (4 KB pages: TLB misses too)",
+            median=None, spread_text=", ".join(parts), goal_text="(context for flatness)")
     mem = results.get("memory")
     if mem:
         # The build's own peak: ru_maxrss if it rose during the build, else the RSS after it.
@@ -788,6 +804,7 @@ def main(argv=None) -> int:
         results["workspace"][arm_name] = sweep
     log("memory latency (pointer chase)")
     results["latency"] = memory_latency()
+    results["latency_small_pages"] = memory_latency(huge_pages=False)
     log("memory (fresh subprocess)")
     results["memory"] = memory_measure(100_000 if args.quick else 1_000_000, memory_budget, log=log)
     if not args.no_runs:

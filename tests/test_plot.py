@@ -195,6 +195,27 @@ def test_runs_of_one_label_with_different_recorded_settings_are_kept_apart(tmp_p
     assert set(report.prepare(load_all([tmp_path]))[0]["label"]) == {"lpa@180", "pa@180"}
 
 
+def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
+    """A 300 s run is the first part of the 600 s run of its seed: one scratch curve (drawn as the
+    reference), not 'scratch schedule.duration=300' beside 'scratch schedule.duration=600'."""
+    short, long = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0), tuple(60.0 * i for i in range(11))
+    for seed in (0, 1):
+        for times in (short, long):
+            write_results(tmp_path / f"d{times[-1]:g}" / str(seed),
+                          rows_for("custom", "scratch", seed, scratch_rate, times=times),
+                          meta={"settings": {"explorer.k": 3, "schedule.duration": times[-1]}})
+    write_results(tmp_path / "k5", rows_for("custom", "scratch", 2, scratch_rate, times=long),
+                  meta={"settings": {"explorer.k": 5, "schedule.duration": 600.0}})
+    prepared, notes = report.prepare(load_all([tmp_path]))
+    assert sorted(set(prepared["label"])) == ["scratch explorer.k=3", "scratch explorer.k=5"]
+    assert not any("schedule.duration" in note for note in notes), notes
+    k3 = prepared[prepared["label"] == "scratch explorer.k=3"]
+    assert sorted(set(k3["seed"])) == [0, 1] and k3["time"].max() == 600.0
+    assert len(k3) == 2 * len(long)  # the short runs' rows are the long runs' own
+    without_k5 = report.prepare(load_all([tmp_path / "d300", tmp_path / "d600"]))[0]
+    assert set(without_k5["label"]) == {"scratch"}
+
+
 def test_settings_that_differ_past_six_digits_still_get_two_labels(tmp_path):
     for seed, noise in ((0, 0.1234567), (0, 0.1234568)):
         write_results(tmp_path / str(noise), rows_for("custom", "lpa@180", seed, scratch_rate),
