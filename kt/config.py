@@ -89,6 +89,8 @@ class RobotConfig:
     target: ArmConfig = field(default_factory=ArmConfig)
 
     def validate(self) -> None:
+        _check(isinstance(self.name, str) and self.name.strip() != "", "robot.name", self.name,
+               "it names the robot pair in results.csv and kt-plot: give a non-empty name")
         self.source.validate("robot.source")
         self.target.validate("robot.target")
         _check(len(self.source.lengths) == len(self.target.lengths), "robot.target.lengths",

@@ -233,9 +233,10 @@ def _warn_if_renamed_arms(pair) -> None:
     changed = [side for side in ("source", "target") if getattr(pair, side) != getattr(packaged, side)]
     if changed:
         log.warning("robot.name=%s but robot.%s differ%s from conf/robot/%s.yaml: results.csv will "
-                    "call these arms %s and kt-plot pools their runs with that pair's; set robot.name "
-                    "to a name of your own", pair.name, " and robot.".join(changed),
-                    "" if len(changed) > 1 else "s", pair.name, pair.name)
+                    "call these arms %s (beside that pair's runs kt-plot names their curves by the lengths "
+                    "or limits that differ, and it draws the task spaces of conf/robot/%s.yaml); set robot.name to a "
+                    "name of your own", pair.name, " and robot.".join(changed),
+                    "" if len(changed) > 1 else "s", pair.name, pair.name, pair.name)
 
 
 def _warn_if_trivial_tolerance(arm, tolerance: float) -> None:
@@ -253,17 +254,41 @@ def _warn_if_source_limits_narrower(pair) -> None:
     source, target = pair.source.limits_array, pair.target.limits_array
     if source.shape != target.shape:
         return
-    for j, ((s_lo, s_hi), (t_lo, t_hi)) in enumerate(zip(source, target)):
-        if s_lo > t_lo + 1e-6 or s_hi < t_hi - 1e-6:  # a micro-radian: pi/2 typed as 1.5707963
-            log.warning("robot.source.joint_limits[%d]=[%g, %g] does not hold robot.target.joint_limits[%d]="
-                        "[%g, %g]: the correspondences replay the target's commands on the source "
-                        "(q_s = q_t), so some are replays of commands outside the source's limits",
-                        j, s_lo, s_hi, j, t_lo, t_hi)
-            return
+    off = [f"robot.source.joint_limits[{j}]=[{s_lo:g}, {s_hi:g}] does not hold "
+           f"robot.target.joint_limits[{j}]=[{t_lo:g}, {t_hi:g}]"
+           for j, ((s_lo, s_hi), (t_lo, t_hi)) in enumerate(zip(source, target))
+           if s_lo > t_lo + 1e-6 or s_hi < t_hi - 1e-6]  # a micro-radian: pi/2 typed as 1.5707963
+    if off:
+        log.warning("%s: the correspondences replay the target's commands on the source (q_s = q_t), "
+                    "so some are replays of commands outside the source's limits", "; ".join(off))
+
+
+def _warn_if_degrees(pair) -> None:
+    """Joint limits are radians; limits beyond a full turn are almost surely degrees."""
+    for side in ("source", "target"):
+        limits = getattr(pair, side).limits_array
+        beyond = [j for j, (lo, hi) in enumerate(limits) if max(abs(lo), abs(hi)) > 2 * np.pi]
+        if beyond:
+            j = beyond[0]
+            log.warning("robot.%s.joint_limits[%d]=[%g, %g] reaches beyond a full turn (2 pi = 6.283): "
+                        "joint limits are radians (degrees? [-90, 90] degrees is [-1.5708, 1.5708])",
+                        side, j, limits[j, 0], limits[j, 1])
+
+
+def _warn_if_coarse_goal_cells(settings, arm) -> None:
+    """Workspace goals are drawn from cells the reachable positions fall in: cells as large as the
+    arm's reach make a region far larger than the workspace."""
+    cfg = settings.explorer
+    if cfg.goal_region == "workspace" and cfg.goal_cell >= arm.reach:
+        log.warning("explorer.goal_cell=%g m is at least the target's reach (%g m): the workspace goal "
+                    "region is a few such cells, far larger than the workspace (cells of a few cm, the "
+                    "default 0.02 m, follow its shape)", cfg.goal_cell, arm.reach)
 
 
 def run(settings: Settings, progress=None) -> list[dict]:
-    """Run the whole schedule; return one row per evaluation (INTERFACE.md columns)."""
+    """Run the whole schedule; return one row per evaluation (INTERFACE.md columns). Checks the
+    settings first (``Settings.validate``: a ConfigError naming the bad value), as kt-run does."""
+    settings.validate()
     for sentence in settings.ineffective_options():  # e.g. the scratch job of a threshold sweep
         log.warning("%s", sentence)
     pair = settings.robot.pair()
@@ -287,6 +312,8 @@ def run(settings: Settings, progress=None) -> list[dict]:
                     "(%d positions) can fill: %d test points, one per grid position rather than one "
                     "per cell", settings.evaluation.spacing, grid, len(points))
     _warn_if_trivial_tolerance(target, settings.evaluation.tolerance)
+    _warn_if_degrees(pair)
+    _warn_if_coarse_goal_cells(settings, target)
     if settings.transfer.method != "none":
         _warn_if_source_limits_narrower(pair)
     if cfg.noise > WIDE_NOISE:

@@ -171,6 +171,7 @@ BAD_VALUES = [
      "lower < upper"),
     ("robot.target.joint_limits=[[0.4,2.9]]", "robot.target.joint_limits=", "one .* pair per link"),
     ("robot.source.lengths=[0.5,0.5,0.5]", "robot.source.joint_limits=", "one .* pair per link"),
+    ("robot.name=", "robot.name=''", "non-empty name"),
     ("seed=-1", "seed=-1", ">= 0"),
     ("label=scratch", "label='scratch'", "runs without transfer.*transfer=lpa"),
     ("evaluation.spacing=0", "evaluation.spacing=0.0", "positive"),

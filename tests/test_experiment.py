@@ -169,13 +169,14 @@ def test_arms_of_ones_own_under_a_packaged_robots_name_are_named_in_a_warning(se
         run(settings_for(*SMALL, "transfer=none", "robot.source.joint_limits=[[-1,0],[0.4,2.9]]",
                          "robot.target.joint_limits=[[-1,0],[0.4,2.9]]"))
     said = [r.getMessage() for r in caplog.records]
+    plot = ("(beside that pair's runs kt-plot names their curves by the lengths or limits that "
+            "differ, and it draws the task spaces of conf/robot/two_link.yaml); set robot.name to a "
+            "name of your own")
     assert said == [
         "robot.name=two_link but robot.target differs from conf/robot/two_link.yaml: results.csv "
-        "will call these arms two_link and kt-plot pools their runs with that pair's; set "
-        "robot.name to a name of your own",
+        "will call these arms two_link " + plot,
         "robot.name=two_link but robot.source and robot.target differ from conf/robot/two_link.yaml: "
-        "results.csv will call these arms two_link and kt-plot pools their runs with that pair's; "
-        "set robot.name to a name of your own"]
+        "results.csv will call these arms two_link " + plot]
 
 
 # ----------------------------------------------------------------------------- determinism
@@ -589,9 +590,40 @@ def test_a_tolerance_wider_than_the_arm_and_narrower_source_limits_are_named_in_
     assert said == [
         "evaluation.tolerance=0.01 m is at least the target's reach across (2 x 0.003 m): any command "
         "lands within it of every test point, so the reaching rate is 1 from the start",
-        "robot.source.joint_limits[0]=[-0.5, 0] does not hold robot.target.joint_limits[0]=[-1.5708, 0]: "
+        "robot.source.joint_limits[0]=[-0.5, 0] does not hold robot.target.joint_limits[0]=[-1.5708, 0]; "
+        "robot.source.joint_limits[1]=[0.4, 1] does not hold robot.target.joint_limits[1]=[0.4, 2.9]: "
         "the correspondences replay the target's commands on the source (q_s = q_t), so some are "
         "replays of commands outside the source's limits"], said
+
+
+def test_limits_in_degrees_and_goal_cells_larger_than_the_arm_are_named_in_warnings(settings_for,
+                                                                                   caplog):
+    """Both ran without a word: degrees as radians gave a reaching rate of 0, a 5 m goal cell a
+    region far outside the workspace."""
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SMALL, "transfer=none", "explorer.goal_region=workspace"))
+        assert not caplog.records
+        run(settings_for(*SMALL, "transfer=none", "robot.name=deg",
+                         "robot.target.joint_limits=[[-90,0],[23,166]]"))
+        run(settings_for(*SMALL, "transfer=none", "explorer.goal_region=workspace", "explorer.goal_cell=5"))
+    said = [r.getMessage() for r in caplog.records]
+    assert said == [
+        "robot.target.joint_limits[0]=[-90, 0] reaches beyond a full turn (2 pi = 6.283): joint limits "
+        "are radians (degrees? [-90, 90] degrees is [-1.5708, 1.5708])",
+        "explorer.goal_cell=5 m is at least the target's reach (1.1 m): the workspace goal region is a "
+        "few such cells, far larger than the workspace (cells of a few cm, the default 0.02 m, follow "
+        "its shape)"], said
+
+
+def test_run_in_python_checks_its_settings_as_kt_run_does():
+    """kt.experiment.run(Settings(...)) ran a negative noise and a transfer after the end (labelled
+    lpa@400, nothing transferred) without a word."""
+    from kt.config import ConfigError, ExplorerConfig, ScheduleConfig, Settings
+
+    with pytest.raises(ConfigError, match=r"explorer\.noise=-0\.1"):
+        run(Settings(explorer=ExplorerConfig(noise=-0.1)))
+    with pytest.raises(ConfigError, match=r"schedule\.transfer_at=400"):
+        run(Settings(schedule=ScheduleConfig(duration=300, transfer_at=400)))
 
 
 def test_a_spacing_finer_than_the_joint_grid_is_named_in_a_warning(settings_for, caplog):
