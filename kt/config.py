@@ -458,7 +458,20 @@ def settings_from_config(cfg, overrides: Sequence[str] = ()) -> Settings:
         raise ConfigError(f"{key}: {message}" if key else message) from None
     if not isinstance(settings, Settings):
         settings = Settings(**settings)
+    _check_robot_file(settings.robot.name)
     return settings.validate()
+
+
+def _check_robot_file(name: str) -> None:
+    """A packaged robot file without a ``source:`` (or ``target:``) section composes: the schema
+    fills in its default arms, which nobody chose. Say so instead."""
+    from kt.robots import config_options, load_pair
+
+    if name in config_options("robot"):
+        try:
+            load_pair(name)
+        except ValueError as error:
+            raise ConfigError(f"robot.name={name!r} is not allowed: {error}") from None
 
 
 _GROUPS = ("robot", "explorer", "transfer", "schedule")  # the config groups a condition can touch

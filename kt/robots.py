@@ -15,6 +15,7 @@ Forward kinematics (paper, Section II; METHOD.md):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -163,7 +164,24 @@ def load_pair(name: str) -> RobotPair:
     names = config_options("robot")
     if name not in names:
         raise ValueError(f"unknown robot {name!r}; valid robots: {', '.join(names)}")
-    data = OmegaConf.to_container(OmegaConf.load(str(folder / f"{name}.yaml")))
+    path = folder / f"{name}.yaml"
+    key = (str(path), Path(str(path)).stat().st_mtime_ns)  # OmegaConf.load takes ~4 ms: once
+    if key not in _LOADED:
+        _LOADED[key] = _read_pair(name, OmegaConf.to_container(OmegaConf.load(str(path))) or {})
+    return _LOADED[key]
+
+
+_LOADED: dict = {}
+
+
+def _read_pair(name: str, data) -> RobotPair:
+    """The pair a robot file's contents give; ValueError naming a missing section."""
+    for side in ("source", "target"):
+        section = data.get(side) if isinstance(data, dict) else None
+        if not isinstance(section, dict) or not {"lengths", "joint_limits"} <= set(section):
+            raise ValueError(f"conf/robot/{name}.yaml gives no {side}: lengths and joint_limits (a "
+                             f"robot file gives source: and target:, each with lengths: and "
+                             f"joint_limits:, as conf/robot/two_link.yaml does)")
     return RobotPair(
         name=name,
         source=PlanarArm(data["source"]["lengths"], data["source"]["joint_limits"]),

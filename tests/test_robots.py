@@ -177,3 +177,26 @@ def test_the_paper_arms_draw_goals_and_place_test_points_from_their_grids_as_bef
         region, explicit = GoalRegion(arm), GoalRegion(arm, per_joint=goal_grid)
         np.testing.assert_array_equal([region.low, region.high], [explicit.low, explicit.high])
         assert len(evaluation_points(arm)) == test_points
+
+
+def test_a_robot_file_without_a_source_section_is_one_sentence(tmp_path, monkeypatch):
+    """It composed (the schema filled in default source arms nobody chose) and then crashed with
+    KeyError: 'source' in kt-run and in kt-plot's task-space figure."""
+    import importlib.resources
+
+    from kt.config import ConfigError, Settings, _check_robot_file
+    from kt.robots import load_pair
+
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "half.yaml").write_text(
+        "name: half\ntarget:\n  lengths: [0.7, 0.4]\n  joint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n")
+    real = importlib.resources.files
+    monkeypatch.setattr(importlib.resources, "files",
+                        lambda package: tmp_path if package == "kt.conf" else real(package))
+    with pytest.raises(ValueError, match=r"^conf/robot/half\.yaml gives no source: lengths and "
+                                         r"joint_limits \(a robot file gives source: and target:"):
+        load_pair("half")
+    with pytest.raises(ConfigError, match=r"^robot\.name='half' is not allowed: conf/robot/half\.yaml"):
+        _check_robot_file("half")
+    _check_robot_file("my_own_arms")  # not a packaged robot: its arms are the config's
+    assert Settings().validate().robot.name == "two_link"
