@@ -14,12 +14,13 @@ to ``OUT/figures/``; the report (``kt.report.build_report``) goes to ``OUT/repor
 | ``fig5b`` | fig5 | reaching rate against threshold at 20..100 % of the duration |
 | ``negative_transfer`` | negative_transfer | learning curves of every remedy |
 | ``EXPERIMENT_ROBOT`` | any other, or a paper preset on another robot | learning curves |
-| ``task_spaces_ROBOT`` | (any other robot) | task spaces, if ``kt.robots.load_pair`` knows it |
+| ``task_spaces_ROBOT`` | (any other robot) | task spaces of the arms its runs recorded |
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import sys
@@ -277,7 +278,7 @@ def figure_jobs(frame, all_task_spaces=False) -> list[tuple[str, object]]:
     paper = {"two_link": fig2_task_spaces, "three_link": fig4a_task_spaces}
     jobs = [(TASK_SPACE_FIGURES[r], paper[r]) for r in paper if all_task_spaces or r in robots]
     for robot in sorted(robots - set(paper)):
-        jobs.append((_stem(f"task_spaces_{robot}"), lambda r=robot: _other_task_spaces(r)))
+        jobs.append((_stem(f"task_spaces_{robot}"), lambda r=robot: _other_task_spaces(r, frame)))
     paper_frame = report.paper_rows(frame)
     for experiment, robot in report.experiments(frame):
         if experiment in EXPERIMENT_FIGURES and report.PAPER_ROBOTS[experiment] == robot:
@@ -293,13 +294,53 @@ def _stem(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
-def _other_task_spaces(robot: str) -> Figure | None:
-    """Task spaces of a robot pair the paper does not have; None (with a warning) if unknown."""
-    try:
-        pair = _load_pair(robot)
-    except ValueError as error:
-        _say(f"warning: no task-space figure for robot {robot!r}: {error}")
-        return None
+_ARM_KEYS = tuple(f"robot.{side}.{key}" for side in ("source", "target")
+                  for key in ("lengths", "joint_limits"))
+
+
+def _recorded_pairs(frame, robot: str) -> list:
+    """The arm pairs the runs of ``robot`` recorded in their results.json, most files first:
+    ``[(RobotPair, files), ...]`` (runs without transfer record no source arm: not counted)."""
+    from kt.robots import PlanarArm, RobotPair
+
+    if "settings" not in frame.columns:
+        return []
+    files = frame[frame["robot"] == robot].drop_duplicates("source_file")
+    counts = {}
+    for text in files["settings"].fillna(""):
+        try:
+            recorded = json.loads(text) if text else {}
+            arms = tuple(json.dumps(recorded[key]) for key in _ARM_KEYS)
+        except (ValueError, KeyError, TypeError):
+            continue
+        counts[arms] = counts.get(arms, 0) + 1
+    pairs = []
+    for arms, n in sorted(counts.items(), key=lambda item: -item[1]):
+        values = [json.loads(v) for v in arms]
+        try:
+            pair = RobotPair(robot, PlanarArm(values[0], values[1]), PlanarArm(values[2], values[3]))
+        except ValueError:  # a hand-edited results.json
+            continue
+        pairs.append((pair, n))
+    return pairs
+
+
+def _other_task_spaces(robot: str, frame=None) -> Figure | None:
+    """Task spaces of a robot pair the paper does not have: the arms its runs recorded (robots
+    defined on the command line have no file), else ``conf/robot/ROBOT.yaml``; None (with a
+    warning) if neither is there."""
+    pairs = _recorded_pairs(frame, robot) if frame is not None else []
+    if len(pairs) > 1:
+        _say(f"warning: the runs of robot {robot!r} recorded {len(pairs)} different arm pairs; "
+             f"task_spaces_{robot} shows the one of the most runs ({pairs[0][1]} results file(s))")
+    if pairs:
+        pair = pairs[0][0]
+    else:
+        try:
+            pair = _load_pair(robot)
+        except ValueError as error:
+            _say(f"warning: no task-space figure for robot {robot!r}: {error}")
+            return None
     return task_space_figure(pair, f"Task spaces of the {robot} robots")
 
 

@@ -434,6 +434,27 @@ def test_report_without_any_known_experiment(tmp_path):
     assert "custom_two_link" in jobs and "fig2_task_spaces" in jobs
 
 
+def test_a_robot_of_the_command_line_gets_the_task_spaces_its_runs_recorded(tmp_path, capsys):
+    """robot.name=short2 with lengths given on the command line has no conf/robot file: it got
+    no task-space figure ("unknown robot"); the figure now shows the arms results.json recorded,
+    those of the most runs when they differ (with a warning)."""
+    arms = {"robot.source.lengths": [0.5, 0.5], "robot.source.joint_limits": [[-1.0, 0.0], [0.4, 2.9]],
+            "robot.target.joint_limits": [[-1.0, 0.0], [0.4, 2.9]]}
+    for seed, lengths in ((0, [0.6, 0.6]), (1, [0.6, 0.6]), (2, [0.3, 0.2])):
+        write_results(tmp_path / str(seed), rows_for("custom", "lpa@180", seed, scratch_rate, robot="short2"),
+                      meta={"settings": {**arms, "robot.target.lengths": lengths}})
+    frame = report.prepare(load_all([tmp_path]))[0]
+    figure = dict(plot.figure_jobs(frame))["task_spaces_short2"]()
+    labels = [text.get_text() for legend in figure.legends for text in legend.get_texts()]
+    assert labels == ["source (links 0.5, 0.5 m)", "target (links 0.6, 0.6 m)"]
+    assert ("recorded 2 different arm pairs; task_spaces_short2 shows the one of the most runs "
+            "(2 results file(s))") in capsys.readouterr().err
+    # Files without recorded arms fall back on conf/robot/NAME.yaml, or name the robot unknown.
+    write_results(tmp_path / "old", rows_for("custom", "lpa@180", 0, scratch_rate, robot="other"))
+    assert dict(plot.figure_jobs(report.prepare(load_all([tmp_path / "old"]))[0]))["task_spaces_other"]() is None
+    assert "no task-space figure for robot 'other': unknown robot" in capsys.readouterr().err
+
+
 def test_every_column_is_written():
     assert set(rows_for("custom", "scratch", 0, scratch_rate)[0]) == set(COLUMNS)
 
