@@ -107,7 +107,7 @@ def _load_pair(name):
 def _band_title(counts) -> str:
     counts = sorted(set(int(n) for n in counts))
     seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}–{counts[-1]}"
-    return f"mean of {seeds} seeds, {_BAND}"
+    return f"mean of {seeds} seed{'' if counts == [1] else 's'}, {_BAND}"
 
 
 def _sequential_colors(labels, cmap="viridis"):
@@ -161,7 +161,8 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, experiment, robot)})")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0)) if many else dict(loc="lower right")
+    # Inside, where it covers the least of the curves (low curves ended under a fixed lower right).
+    where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0)) if many else dict(loc="best")
     ax.legend(title=_band_title(counts), fontsize="small", title_fontsize="small", **where)
     return figure
 

@@ -455,6 +455,22 @@ def test_a_robot_of_the_command_line_gets_the_task_spaces_its_runs_recorded(tmp_
     assert "no task-space figure for robot 'other': unknown robot" in capsys.readouterr().err
 
 
+def test_the_legend_keeps_off_low_curves_and_one_seed_is_singular(tmp_path):
+    """A fixed lower-right legend covered the ends (the final values) of curves that stay low."""
+    for label, level in (("scratch", 0.10), ("lpa@180", 0.18), ("pa@180", 0.14)):
+        write_results(tmp_path / label, rows_for("custom", label, 0, lambda t, s, v=level: v * t / 1000))
+    frame = report.prepare(load_all([tmp_path]))[0]
+    figure = plot.custom_figure(frame, "custom", "two_link")
+    figure.canvas.draw()
+    ax = figure.axes[0]
+    legend = ax.get_legend()
+    assert legend.get_title().get_text().startswith("mean of 1 seed, ")
+    box = legend.get_window_extent()
+    for line in ax.get_lines():  # the last fifth of each curve
+        for x, y in line.get_xydata()[-len(line.get_xydata()) // 5:]:
+            assert not box.contains(*ax.transData.transform((x, y))), f"the legend covers {line.get_label()}"
+
+
 def test_every_column_is_written():
     assert set(rows_for("custom", "scratch", 0, scratch_rate)[0]) == set(COLUMNS)
 
