@@ -1020,9 +1020,14 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
     lines += ["## Claims check", ""]
     frame = claim_rows(frame)
     for title, experiments_read, claims in CLAIM_SECTIONS:
+        lines += [f"### {title}", ""]
+        if not frame["experiment"].isin(experiments_read).any():  # one line, not a table of gaps
+            run = " and ".join(f"`kt-run -m experiment={e} 'seed=range(10)'`" for e in experiments_read)
+            lines += [f"{MISSING}: no {' or '.join(experiments_read)} results ({run}, or "
+                      "`make reproduce`).", ""]
+            continue
         checked = check_claims(frame, claims)
-        lines += [f"### {title}", "",
-                  _md_table(["", "claim", "paper says", "kt measured", "verdict"],
+        lines += [_md_table(["", "claim", "paper says", "kt measured", "verdict"],
                             [[c.key, c.claim, c.paper, c.measured, f"**{c.verdict}**"]
                              for c in checked]), ""]
         if caution := few_seeds(frame, experiments_read):

@@ -427,7 +427,11 @@ def test_report_without_any_known_experiment(tmp_path):
     write_condition(tmp_path, "custom", "scratch", scratch_rate)
     text = report.build_report(load_all([tmp_path]))
     assert "### custom (two_link)" in text
-    assert text.count(report.MISSING) >= 15
+    # Each claims section without any of its presets' runs is one line, not a table of gaps.
+    for line in ("not measured (data missing): no fig3a or fig3b results", "no fig4 results",
+                 "no fig5 results", "no fig4_uniform results", "no negative_transfer results"):
+        assert line in text, line
+    assert "| claim |" not in text and text.count(report.MISSING) == 5
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         jobs = dict(plot.figure_jobs(report.prepare(load_all([tmp_path]))[0]))
