@@ -412,10 +412,16 @@ def _check_launcher(args: list[str]) -> str | None:
     """One sentence if ``hydra/launcher=NAME`` names a packaged launcher whose plugin is not
     installed; Hydra would fail on it with a traceback."""
     import importlib
+    import shutil
     from importlib.resources import files
 
     for arg in args:
         key, _, name = arg.partition("=")
+        if key == "hydra/launcher" and name == "submitit_slurm" and shutil.which("srun") is None:
+            # submitit asks for srun before any job is made, and fails with a traceback
+            return ("hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has "
+                    "no srun on its PATH: run it on a cluster's login node (hydra/launcher=joblib "
+                    "or submitit_local run a sweep here)")
         if key != "hydra/launcher" or name not in _LAUNCHER_EXTRAS:
             continue
         text = (files("kt.conf") / "hydra" / "launcher" / f"{name}.yaml").read_text()

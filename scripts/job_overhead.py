@@ -68,4 +68,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+    if sys.argv[1:] in (["-h"], ["--help"]):  # every other argument is kt-run's
+        print(__doc__)
+        sys.exit(0)
     sys.exit(main(sys.argv[1:]))

@@ -9,6 +9,8 @@ mean error on 2000 fresh uniform positions.
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
 from kt.models import MLPInverse
@@ -32,4 +34,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()  # --help, no options
     main()

@@ -417,6 +417,12 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         and 'pip install "kt[ray]"' in message
     monkeypatch.setattr(importlib, "import_module", real)
     assert cli._check_launcher(["hydra/launcher=joblib"]) is None
+    # Off a cluster submitit's SLURM executor raised 'Could not detect "srun"' as a traceback.
+    monkeypatch.setattr("shutil.which", lambda name: None)
+    assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]).startswith(
+        "hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has no srun")
+    monkeypatch.setattr("shutil.which", lambda name: f"/usr/bin/{name}")
+    assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]) is None
     if importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None:
         result = kt_run(tmp_path, "-m", "seed=0,1", "hydra/launcher=ray",
                         f"hydra.sweep.dir={tmp_path / 'sweep'}")
