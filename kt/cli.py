@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shlex
 import shutil
 import sys
 import time
@@ -257,10 +258,12 @@ def _check_overrides(args: list[str]) -> str | None:
 
     Hydra reports a wrong type (``transfer.threshold=abc``) or an unknown option
     (``robot=nope``) as a multi-line dump before any job runs. This checks the ``key=value``
-    overrides against the schema and the packaged groups first; what it cannot judge (range
-    sweeps, ``~`` overrides, ``hydra.*``, extra config folders) is left to Hydra. A key the schema
-    does not have (``schedule.durations=500``, ``+transfer.treshold=0.01``) is refused here: Hydra
-    would print a traceback for the first and silently add the second, which kt never reads.
+    overrides against the schema and the packaged groups (and those of ``--config-dir DIR``)
+    first; what it cannot judge (range sweeps' values, ``~`` overrides, ``hydra.*``, another
+    primary config, ``hydra.searchpath``) is left to Hydra. A key the schema does not have
+    (``schedule.durations=500``, ``+transfer.treshold=0.01``) is refused here: Hydra would print a
+    traceback for the first and silently add the second, which kt never reads. So is a sweep
+    without ``-m`` (``transfer=pa,lpa``), which Hydra answers with a multi-line message.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
@@ -269,18 +272,23 @@ def _check_overrides(args: list[str]) -> str | None:
     from kt.config import Settings
     from kt.robots import config_options
 
-    if any(a.startswith(("--config-dir", "-cd", "--config-path", "-cp")) or "hydra.searchpath" in a
-           for a in args):
-        return None  # user config folders can add options this cannot see
+    if any(a.startswith(("--config-path", "-cp")) or "hydra.searchpath" in a for a in args):
+        return None  # another primary config, or folders this cannot see
+    extra, rest = _config_dirs(args)  # --config-dir DIR: its groups' options count too
     try:
-        overrides = OverridesParser.create().parse_overrides([a for a in args if "=" in a and not a.startswith("-")])
+        overrides = OverridesParser.create().parse_overrides([a for a in rest if "=" in a and not a.startswith("-")])
     except Exception:
         return None  # a syntax error: Hydra explains those well
     schema = OmegaConf.structured(Settings)
+    multirun = any(a in ("-m", "--multirun") or a.lower() == "hydra.mode=multirun" for a in args)
     for override in overrides:
         key = override.key_or_group
         if override.package is not None or key.startswith("hydra") or override.type.name == "DEL":
             continue
+        if override.is_sweep_override() and not multirun:
+            return (f"{override.input_line} sweeps over several values, which needs -m (kt-run -m "
+                    f"{shlex.quote(override.input_line)} ...: one job per value); a list value is "
+                    f"written key=[a,b]")
         if key not in CONFIG_GROUPS:
             unknown = _unknown_key(schema, key)
             if unknown:
@@ -295,7 +303,8 @@ def _check_overrides(args: list[str]) -> str | None:
             values = [override.value()]
         for value in values:
             if key in CONFIG_GROUPS:
-                options = config_options(key)
+                options = sorted(set(config_options(key)).union(
+                    p.stem for folder in extra for p in (folder / key).glob("*.yaml")))
                 if value is not None and value not in options:
                     return f"{key}={value!r} is not allowed: valid {key} configs: {', '.join(options)}"
                 continue
@@ -306,6 +315,24 @@ def _check_overrides(args: list[str]) -> str | None:
             except (ConfigKeyError, ConfigAttributeError):
                 continue  # inside a free mapping (conditions.*): Hydra decides
     return None
+
+
+def _config_dirs(args: list[str]) -> tuple[list[Path], list[str]]:
+    """The folders ``--config-dir DIR`` / ``-cd DIR`` (or ``--config-dir=DIR``) add, and the
+    arguments without them."""
+    folders, rest, i = [], [], 0
+    while i < len(args):
+        arg = args[i]
+        name, eq, value = arg.partition("=")
+        if name in ("--config-dir", "-cd"):
+            if not eq:
+                value = args[i + 1] if i + 1 < len(args) else ""
+                i += 1
+            folders.append(Path(value))
+        else:
+            rest.append(arg)
+        i += 1
+    return folders, rest
 
 
 def _unknown_key(schema, key: str) -> str | None:

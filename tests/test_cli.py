@@ -86,6 +86,9 @@ BAD = [
         "not a config key", ("duration", "eval_every", "transfer_at")),
     Bad(("+transfer.treshold=0.01",), "transfer.treshold", "transfer.treshold",
         "not a config key", ("threshold",)),
+    # A sweep without -m: Hydra's multi-line "Ambiguous value" message.
+    Bad(("transfer=pa,lpa",), "transfer", "pa,lpa", "needs -m", ("kt-run -m transfer=pa,lpa",)),
+    Bad(("seed=range(3)",), "seed", "range(3)", "needs -m", ("kt-run -m 'seed=range(3)'",)),
 ]
 
 
@@ -471,6 +474,34 @@ def test_a_copied_results_csv_taken_for_an_interrupted_write_is_kept_not_overwri
     assert len(kept) == 1 and kept[0].read_bytes() == copied
     assert (tmp_path / "b" / "run" / RESULTS_NAME).read_bytes() != copied
     assert "was not this job's interrupted write: kept as" in default.stdout + default.stderr
+
+
+def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
+    """--config-dir switched the command-line checks off: a misspelled key ran (recorded in
+    overrides.yaml, never read), a wrong type or group option got Hydra's dump. Its folder's
+    options are valid choices beside the packaged ones."""
+    robots = tmp_path / "myconf" / "robot"
+    robots.mkdir(parents=True)
+    (robots / "wide2.yaml").write_text(
+        "name: wide2\nsource:\n  lengths: [0.5, 0.5]\n  joint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n"
+        "target:\n  lengths: [0.8, 0.4]\n  joint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n")
+    folder = str(tmp_path / "myconf")
+    cases = [(tmp_path / name, args) for name, args in (
+        ("typo", ("--config-dir", folder, "robot=wide2", "+transfer.treshold=0.01")),
+        ("type", (f"--config-dir={folder}", "explorer.k=abc")),
+        ("option", ("-cd", folder, "robot=wide3")),
+        ("good", ("--config-dir", folder, "robot=wide2", *SMALL)))]
+    for cwd, _ in cases:
+        cwd.mkdir()
+    typo, wrong_type, option, good = run_driver(cases)
+    for result, expected in ((typo, "kt-run: error: transfer.treshold is not a config key"),
+                             (wrong_type, "kt-run: error: explorer.k='abc' is not allowed"),
+                             (option, "kt-run: error: robot='wide3' is not allowed: valid robot "
+                                      "configs: three_link, two_link, wide2")):
+        lines = output_lines(result)
+        assert result.returncode == 2 and len(lines) == 1 and lines[0].startswith(expected), lines
+    assert good.returncode == 0, good.stdout + good.stderr
+    assert (tmp_path / "good" / "run" / RESULTS_NAME).is_file()
 
 
 def test_a_preset_without_m_is_allowed_when_no_job_or_a_sweep_runs(tmp_path):
