@@ -157,10 +157,26 @@ class TransferConfig:
     filter_quantile: float = 0.05
     inverse_model: str = "knn"
     mlp_epochs: int = 5
+    # A domain map of one's own (README, "A transfer map of your own"): transfer.method names it,
+    # map_class is its class's import path, map_params its keyword arguments.
+    map_class: Optional[str] = None
+    map_params: Dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
-        _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
-               f"valid transfer methods: {', '.join(TRANSFER_METHODS)}")
+        if self.map_class is None:
+            _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
+                   f"valid transfer methods: {', '.join(TRANSFER_METHODS)} (or a name of your own "
+                   f"with transfer.map_class)")
+            _check(not self.map_params, "transfer.map_params", self.map_params,
+                   "they are the keyword arguments of transfer.map_class, which is not set")
+        else:
+            _check(self.method not in TRANSFER_METHODS, "transfer.method", self.method,
+                   f"with transfer.map_class={self.map_class} give the method a name of its own "
+                   f"(not {', '.join(TRANSFER_METHODS)}, which are kt's)")
+            _check(isinstance(self.method, str) and self.method.strip() != "" and "@" not in self.method
+                   and " " not in self.method, "transfer.method", self.method,
+                   "a method's name is one word (it begins its runs' labels: NAME@180)")
+            self._map_class()
         if self.threshold is not None:
             _positive("transfer.threshold", self.threshold)
         if self.n_source is not None:
@@ -182,13 +198,25 @@ class TransferConfig:
             _positive("transfer.forget_radius", self.forget_radius)
         _check(self.filter in FILTERS, "transfer.filter", self.filter, f"valid: {', '.join(FILTERS)}")
         # Under transfer=none the filter does nothing, and ineffective_options says so.
-        _check(self.filter == "none" or self.method in ("lpa", "none"), "transfer.filter", self.filter,
-               "the density filter needs transfer=lpa (it uses LPA's mixture model)")
+        density = self.method in ("lpa", "none") or (
+            self.map_class is not None and callable(getattr(self._map_class(), "log_density", None)))
+        _check(self.filter == "none" or density, "transfer.filter", self.filter,
+               "the density filter needs transfer=lpa (it uses LPA's mixture model), or a map "
+               "class of one's own with log_density(z)")
         _check(self.inverse_model in INVERSE_MODELS, "transfer.inverse_model", self.inverse_model,
                f"valid: {', '.join(INVERSE_MODELS)}")
         _integer("transfer.mlp_epochs", self.mlp_epochs, 1, "it must be an integer >= 1")
         _check(0 <= self.filter_quantile < 1, "transfer.filter_quantile", self.filter_quantile,
                "it must be a fraction in [0, 1)")
+
+    def _map_class(self) -> type:
+        """The class transfer.map_class names (imported; ConfigError if it cannot be)."""
+        from kt.transfer import map_class
+
+        try:
+            return map_class(self.method, self.map_class)
+        except ValueError as error:
+            raise ConfigError(f"transfer.map_class={self.map_class!r} is not allowed: {error}") from None
 
 
 @dataclass
@@ -320,10 +348,12 @@ class Settings:
             groups.append(([f"transfer.{f.name}" for f in fields(TransferConfig) if f.name != "method"],
                            "transfer=none transfers nothing, so {options} {verb} no effect"))
         else:
-            if t.method == "pa":
+            if t.method != "lpa":
                 groups.append(([f"transfer.{name}" for name in ("c_min", "n_min", "max_components",
                                                                 "n_restarts", "reg_covar")],
-                               with_ + "transfer=pa (they are LPA's options; PA fits one map)"))
+                               with_ + ("transfer=pa (they are LPA's options; PA fits one map)"
+                                        if t.method == "pa" else f"transfer.method={t.method} (they "
+                                        "are LPA's options; a map of one's own takes transfer.map_params)")))
             if t.filter != "density":
                 groups.append((["transfer.filter_quantile"], with_ + f"transfer.filter={t.filter} (it "
                                "is the density filter's)"))
@@ -369,6 +399,7 @@ class Settings:
         data = asdict(self)
         for key in ("conditions", "seed", "label", "experiment", "condition"):
             data.pop(key)
+        _drop_unset_map(data["transfer"])
         if self.transfer.method == "none":  # nothing is transferred: the source and when, unused
             data["transfer"] = {"method": "none"}
             data["schedule"].pop("transfer_at")
@@ -383,12 +414,20 @@ class Settings:
         """A stable hash of everything that decides the results (not the label alone)."""
         data = asdict(self)
         data.pop("conditions")
+        _drop_unset_map(data["transfer"])  # as before these keys existed: resume keeps working
         if self.transfer.method == "none":
             # No effect without a transfer; scratch jobs have always been hashed with uniform
             # (none.yaml), so Settings() in Python hashes as kt-run does whatever it says here.
             data["transfer"]["source_data"] = "uniform"
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _drop_unset_map(transfer: dict) -> None:
+    """Leave out map_class and map_params where no map of one's own is set."""
+    if transfer.get("map_class") is None and not transfer.get("map_params"):
+        transfer.pop("map_class", None)
+        transfer.pop("map_params", None)
 
 
 def _flatten(data: dict, prefix: str = "") -> dict:

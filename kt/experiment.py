@@ -96,9 +96,10 @@ _FITS_LOCK = threading.Lock()
 FIT_MEMO_SIZE = 128
 
 
-def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np.ndarray):
-    """``make_map(method, **params).fit(z_source, z_target)`` and the warnings the fit gave,
-    memoised in this process.
+def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np.ndarray,
+                   map_class: str | None = None):
+    """``make_map(method, map_class, **params).fit(z_source, z_target)`` and the warnings the fit
+    gave, memoised in this process.
 
     Why: the fit is deterministic (its seed is in ``params``) and sweeps repeat it. Conditions
     that differ only after the fit (a threshold, a filter, a weight, forgetting) replay the same
@@ -115,7 +116,7 @@ def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np
     plain = all(v is None or isinstance(v, (bool, int, float, str)) for v in params.values())
     key = None
     if plain:  # a Generator as random_state has no key: its repr is an address
-        key = hashlib.sha256(repr((method, sorted(params.items()), z_source.shape,
+        key = hashlib.sha256(repr((method, map_class, sorted(params.items()), z_source.shape,
                                    z_target.shape)).encode()
                              + z_source.tobytes() + z_target.tobytes()).hexdigest()
     # One fit at a time under the lock: jobs on a thread-based launcher share the memo, and
@@ -125,7 +126,7 @@ def fit_domain_map(method: str, params: dict, z_source: np.ndarray, z_target: np
         if hit is None:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                fitted = make_map(method, **params).fit(z_source, z_target)
+                fitted = make_map(method, path=map_class, **params).fit(z_source, z_target)
             hit = (fitted, tuple(str(w.message) for w in caught))
             if key:
                 _FITS[key] = hit
@@ -146,12 +147,12 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
     z_target = np.hstack([q_t, x_t])
     z_source = np.hstack([q_t, source.forward(q_t)])  # the source replays the same commands
     cfg = settings.transfer
-    params = {}
+    params = dict(cfg.map_params)  # a map of one's own takes its keyword arguments from there
     if cfg.method == "lpa":
         params = dict(c_min=cfg.c_min, n_min=cfg.n_min, max_components=cfg.max_components,
                       n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
                       random_state=int(rng.integers(2**31 - 1)))
-    domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target)
+    domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
     for message in messages:  # regularised or merged clusters, EM not converged: one line each
         log.warning("domain map fit: %s", message)
     q_s = source_data(pair, settings, q_t, rng)

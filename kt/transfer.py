@@ -537,12 +537,37 @@ def transfer_accuracy(x_true, x_hat, tolerance=0.01) -> float:
     return float(np.mean(np.linalg.norm(x_hat - x_true, axis=1) <= tolerance))
 
 
-_MAPS = {"pa": ProcrustesAnalysis, "lpa": LocalProcrustesAnalysis}
+MAPS = {"pa": ProcrustesAnalysis, "lpa": LocalProcrustesAnalysis}
 
 
-def make_map(name: str, **params):
-    """The domain map a config names: 'pa' -> ProcrustesAnalysis, 'lpa' -> LPA."""
-    if name not in _MAPS:
-        valid = ", ".join(repr(k) for k in _MAPS)
-        raise ValueError(f"unknown transfer map {name!r}; valid names are {valid}")
-    return _MAPS[name](**params)
+def map_class(name: str, path: str | None = None) -> type:
+    """The domain-map class of ``transfer.method=name``: kt's (``MAPS``), or, for a method of
+    one's own, the class at the import path ``path`` (``transfer.map_class``: ``package.module.Class``).
+    A map class takes its parameters as keyword arguments and has ``fit(z_source, z_target)``
+    (returning itself) and ``transform(z)``, z rows ``[q, x]``; ``log_density(z)`` if the density
+    filter is to use it. ValueError in one sentence if ``path`` gives no such class."""
+    import importlib
+
+    if path is None:
+        if name not in MAPS:
+            valid = ", ".join(repr(k) for k in MAPS)
+            raise ValueError(f"unknown transfer map {name!r}; valid names are {valid} (or a class "
+                             f"of one's own as transfer.map_class)")
+        return MAPS[name]
+    module_name, _, class_name = path.rpartition(".")
+    try:
+        found = getattr(importlib.import_module(module_name), class_name) if module_name else None
+    except ImportError as error:
+        raise ValueError(f"cannot import {module_name} for the map class {path} ({error})") from None
+    except AttributeError:
+        raise ValueError(f"module {module_name} has no {class_name}") from None
+    if not isinstance(found, type) or not all(callable(getattr(found, m, None)) for m in ("fit", "transform")):
+        raise ValueError(f"{path} is not a class with fit(z_source, z_target) and transform(z) "
+                         f"(give its import path, package.module.Class)")
+    return found
+
+
+def make_map(name: str, path: str | None = None, **params):
+    """The domain map a config names: 'pa' -> ProcrustesAnalysis, 'lpa' -> LPA, or the class at
+    ``path`` (a method of one's own), made with ``params``."""
+    return map_class(name, path)(**params)

@@ -504,6 +504,25 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     assert (tmp_path / "good" / "run" / RESULTS_NAME).is_file()
 
 
+def test_a_transfer_map_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
+    """The README's recipe: a class in a module of one's own, one YAML in a --config-dir's
+    transfer/ folder, and kt-run runs it under its own name, kt-plot draws it."""
+    (tmp_path / "conf" / "transfer").mkdir(parents=True)
+    (tmp_path / "conf" / "transfer" / "shift.yaml").write_text(
+        "method: shift\nthreshold: null\nmap_class: maps_of_our_own.Shift\nmap_params:\n  scale: 0.5\n")
+    env = {"PYTHONPATH": str(Path(__file__).parent)}
+    done = kt_run(tmp_path, "--config-dir", str(tmp_path / "conf"), "transfer=shift", *SMALL, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "shift@30 seed 0: reaching rate" in done.stdout + done.stderr
+    record = json.loads((tmp_path / "run" / META_NAME).read_text())
+    assert record["settings"]["transfer.map_class"] == "maps_of_our_own.Shift"
+    assert record["settings"]["transfer.map_params.scale"] == 0.5
+    wrong = kt_run(tmp_path / "wrong", "--config-dir", str(tmp_path / "conf"), "transfer=shifted",
+                   *SMALL, env=env)
+    assert wrong.returncode == 2 and output_lines(wrong) == [
+        "kt-run: error: transfer='shifted' is not allowed: valid transfer configs: lpa, none, pa, shift"]
+
+
 def test_a_preset_without_m_is_allowed_when_no_job_or_a_sweep_runs(tmp_path):
     """The refusal of experiment=NAME alone is for one job: help, the composed config and
     hydra.mode=MULTIRUN pass."""

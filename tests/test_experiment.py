@@ -633,3 +633,56 @@ def test_a_spacing_finer_than_the_joint_grid_is_named_in_a_warning(settings_for,
     said = [r.getMessage() for r in caplog.records]
     assert len(said) == 1 and said[0].startswith("evaluation.spacing=0.0005 m is finer than the joint "
                                                  "grid the test points come from (160000 positions)")
+
+
+# ----------------------------------------------------------------------------- maps of one's own
+def test_a_map_class_of_ones_own_runs_as_kts_would(settings_for):
+    """transfer.map_class plugs in a domain map without editing kt: kt's own Procrustes map under
+    another name gives transfer=pa's rows exactly, and map_params reach the class."""
+    pa = quiet_run(settings_for(*SMALL, "transfer=pa"))
+    mine = quiet_run(settings_for(*SMALL, "transfer=pa", "transfer.method=mypa",
+                                  "transfer.map_class=maps_of_our_own.WrappedPA"))
+    assert [r.pop("label") for r in mine] == ["mypa@30"] * len(mine)
+    assert [{**r, "transfer": "pa"} for r in mine] == [{k: v for k, v in r.items() if k != "label"} for r in pa]
+    shifted = [quiet_run(settings_for(*SMALL, "transfer=pa", "transfer.method=shift",
+                                      "transfer.map_class=maps_of_our_own.Shift",
+                                      f"+transfer.map_params.scale={scale}")) for scale in (0.0, 1.0)]
+    assert shifted[0][-1]["mean_error"] != shifted[1][-1]["mean_error"]  # the scale reached Shift
+    settings = settings_for(*SMALL, "transfer=pa", "transfer.method=shift",
+                            "transfer.map_class=maps_of_our_own.Shift", "+transfer.map_params.scale=0.5")
+    assert settings.science()["transfer.map_params.scale"] == 0.5
+    assert settings.config_hash() != settings_for(*SMALL, "transfer=pa", "transfer.method=shift",
+                                                  "transfer.map_class=maps_of_our_own.Shift").config_hash()
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("transfer.method=mine", "transfer.map_class=maps_of_our_own.Missing"),
+     "transfer.map_class='maps_of_our_own.Missing' is not allowed: module maps_of_our_own has no Missing"),
+    (("transfer.method=mine", "transfer.map_class=no_such_module.Map"),
+     "transfer.map_class='no_such_module.Map' is not allowed: cannot import no_such_module"),
+    (("transfer.method=mine", "transfer.map_class=maps_of_our_own.NOT_A_CLASS"),
+     "transfer.map_class='maps_of_our_own.NOT_A_CLASS' is not allowed: maps_of_our_own.NOT_A_CLASS "
+     "is not a class with fit(z_source, z_target) and transform(z)"),
+    (("transfer=pa", "transfer.map_class=maps_of_our_own.Shift"),
+     "transfer.method='pa' is not allowed: with transfer.map_class=maps_of_our_own.Shift give the "
+     "method a name of its own"),
+    (("transfer.method=mine",), "transfer.method='mine' is not allowed: valid transfer methods: none, "
+     "pa, lpa (or a name of your own with transfer.map_class)"),
+    (("transfer=pa", "+transfer.map_params.scale=2"),
+     "transfer.map_params={'scale': 2} is not allowed: they are the keyword arguments of "
+     "transfer.map_class, which is not set"),
+    (("transfer.method=shift", "transfer.map_class=maps_of_our_own.Shift", "transfer.filter=density"),
+     "transfer.filter='density' is not allowed: the density filter needs transfer=lpa"),
+])
+def test_a_map_class_that_cannot_work_is_one_sentence(settings_for, overrides, message):
+    from kt.config import ConfigError
+
+    with pytest.raises(ConfigError) as raised:
+        settings_for(*SMALL, *overrides)
+    assert str(raised.value).startswith(message), str(raised.value)
+
+
+def test_the_density_filter_takes_a_map_class_with_log_density(settings_for):
+    settings = settings_for(*SMALL, "transfer.method=mylpa", "transfer.filter=density",
+                            "transfer.map_class=maps_of_our_own.WrappedLPA")
+    assert settings.run_label == "mylpa@30 density=0.05"
