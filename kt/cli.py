@@ -204,6 +204,10 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     started = time.perf_counter()
     try:
         rows = run(settings, progress=update)
+    except ConfigError as error:  # found only while running: a map class of one's own misbehaving
+        if HydraConfig.initialized() and not _in_sweep():
+            _discard_unused_run_dir(output_dir)
+        _fail(str(error))
     finally:
         if bar is not None:
             bar.close()

@@ -163,7 +163,9 @@ class TransferConfig:
     map_params: Dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
-        if self.map_class is None:
+        if self.method == "none":
+            pass  # a sweep's scratch job may carry its map's options: warned of, unused
+        elif self.map_class is None:
             _check(self.method in TRANSFER_METHODS, "transfer.method", self.method,
                    f"valid transfer methods: {', '.join(TRANSFER_METHODS)} (or a name of your own "
                    f"with transfer.map_class)")
@@ -176,7 +178,13 @@ class TransferConfig:
             _check(isinstance(self.method, str) and self.method.strip() != "" and "@" not in self.method
                    and " " not in self.method, "transfer.method", self.method,
                    "a method's name is one word (it begins its runs' labels: NAME@180)")
-            self._map_class()
+            cls = self._map_class()
+            try:  # the parameters, checked now rather than at the transfer
+                cls(**map_arguments(cls, self.map_params, motor_dims=2, random_state=0))
+            except Exception as error:
+                raise ConfigError(f"transfer.map_params={dict(self.map_params)!r} is not allowed: "
+                                  f"{self.map_class}(**map_params) failed: {type(error).__name__}: "
+                                  f"{error}") from None
         if self.threshold is not None:
             _positive("transfer.threshold", self.threshold)
         if self.n_source is not None:
@@ -200,6 +208,7 @@ class TransferConfig:
         # Under transfer=none the filter does nothing, and ineffective_options says so.
         density = self.method in ("lpa", "none") or (
             self.map_class is not None and callable(getattr(self._map_class(), "log_density", None)))
+
         _check(self.filter == "none" or density, "transfer.filter", self.filter,
                "the density filter needs transfer=lpa (it uses LPA's mixture model), or a map "
                "class of one's own with log_density(z)")
@@ -421,6 +430,33 @@ class Settings:
             data["transfer"]["source_data"] = "uniform"
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def map_arguments(cls: type, map_params: dict, motor_dims: int, random_state: int) -> dict:
+    """A map class's keyword arguments: ``map_params``, plus ``motor_dims`` (the number of joints)
+    and ``random_state`` (drawn per run, as LPA's) where its constructor takes them and
+    ``map_params`` does not set them."""
+    import inspect
+
+    arguments = dict(map_params)
+    try:
+        accepted = inspect.signature(cls).parameters
+    except (TypeError, ValueError):
+        return arguments
+    for name, value in (("motor_dims", motor_dims), ("random_state", random_state)):
+        if name in accepted and name not in arguments:
+            arguments[name] = value
+    return arguments
+
+
+def takes_random_state(cls: type) -> bool:
+    """Does the map class's constructor take ``random_state`` (so a run draws one for it)?"""
+    import inspect
+
+    try:
+        return "random_state" in inspect.signature(cls).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def _drop_unset_map(transfer: dict) -> None:

@@ -24,12 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kt.config import Settings
+from kt.config import ConfigError, Settings, map_arguments, takes_random_state
 from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
 from kt.explore import Forgetting, GoalBabbling
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse
 from kt.robots import RobotPair
-from kt.transfer import make_map, transfer_accuracy
+from kt.transfer import make_map, map_class, transfer_accuracy
 
 log = logging.getLogger("kt")
 FEW_TEST_POINTS = 100  # fewer make the reaching rate coarse: a run warns
@@ -147,16 +147,35 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
     z_target = np.hstack([q_t, x_t])
     z_source = np.hstack([q_t, source.forward(q_t)])  # the source replays the same commands
     cfg = settings.transfer
-    params = dict(cfg.map_params)  # a map of one's own takes its keyword arguments from there
+    params = {}
     if cfg.method == "lpa":
         params = dict(c_min=cfg.c_min, n_min=cfg.n_min, max_components=cfg.max_components,
                       n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
                       random_state=int(rng.integers(2**31 - 1)))
+    elif cfg.map_class is not None:  # a map of one's own: map_params, and what LPA gets if it asks
+        cls = map_class(cfg.method, cfg.map_class)
+        # A class taking random_state draws it as LPA does, so it sees LPA's source data for the
+        # seed; one that does not sees PA's.
+        seed = int(rng.integers(2**31 - 1)) if takes_random_state(cls) and \
+            "random_state" not in cfg.map_params else 0
+        params = map_arguments(cls, cfg.map_params, motor_dims=d, random_state=seed)
     domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
     for message in messages:  # regularised or merged clusters, EM not converged: one line each
         log.warning("domain map fit: %s", message)
     q_s = source_data(pair, settings, q_t, rng)
-    z_hat = domain_map.transform(np.hstack([q_s, source.forward(q_s)]))
+    if cfg.map_class is not None and not callable(getattr(domain_map, "transform", None)):
+        raise ConfigError(f"transfer.map_class={cfg.map_class}: fit(z_source, z_target) returned "
+                          f"{domain_map!r}, not the fitted map (end fit with 'return self')")
+    z_hat = np.asarray(domain_map.transform(np.hstack([q_s, source.forward(q_s)])), dtype=float)
+    if cfg.map_class is not None:
+        if z_hat.shape != (len(q_s), d + 2):
+            raise ConfigError(f"transfer.map_class={cfg.map_class}: transform returned shape "
+                              f"{z_hat.shape} for {len(q_s)} rows [q, x]; it must return one row of "
+                              f"{d + 2} (the {d} joint angles, then the position) per row")
+        bad = int((~np.isfinite(z_hat).all(axis=1)).sum())
+        if bad:
+            raise ConfigError(f"transfer.map_class={cfg.map_class}: transform returned NaN or "
+                              f"infinite values in {bad} of {len(z_hat)} rows")
     q_hat = target.clip(z_hat[:, :d])
     x_hat = z_hat[:, d:]
     errors = np.linalg.norm(target.forward(q_hat) - x_hat, axis=1)

@@ -308,10 +308,17 @@ def conditions(frame, experiment, robot=None) -> pd.DataFrame:
             _nan_last(table.at[label, "transfer_at"]),
             not math.isnan(table.at[label, "threshold"]),
             _nan_last(table.at[label, "threshold"]),
-            label,
+            _natural(label),
         ),
     )
     return table.loc[order]
+
+
+def _natural(label: str) -> tuple:
+    """A label's sort key with its numbers as numbers: ``k=3`` before ``k=10``. Text and numbers
+    alternate (re.split keeps the numbers at odd places), so keys compare part by part."""
+    parts = re.split(r"(\d+(?:\.\d+)?(?:e[-+]?\d+)?)", label)
+    return tuple(float(p) if i % 2 else p for i, p in enumerate(parts))
 
 
 def _nan_last(value) -> float:

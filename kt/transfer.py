@@ -558,7 +558,8 @@ def map_class(name: str, path: str | None = None) -> type:
     try:
         found = getattr(importlib.import_module(module_name), class_name) if module_name else None
     except ImportError as error:
-        raise ValueError(f"cannot import {module_name} for the map class {path} ({error})") from None
+        raise ValueError(f"cannot import {module_name} for the map class {path} ({error}; is the "
+                         f"folder holding it on PYTHONPATH?)") from None
     except AttributeError:
         raise ValueError(f"module {module_name} has no {class_name}") from None
     if not isinstance(found, type) or not all(callable(getattr(found, m, None)) for m in ("fit", "transform")):

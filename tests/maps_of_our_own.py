@@ -30,3 +30,33 @@ class WrappedLPA(LocalProcrustesAnalysis):
 
 
 NOT_A_CLASS = 3
+
+
+class NeedsScale:
+    """Its one parameter has no default."""
+
+    def __init__(self, scale):
+        self.scale = scale
+
+    def fit(self, z_source, z_target):
+        return self
+
+    def transform(self, z):
+        return np.asarray(z) * self.scale
+
+
+class ForgetsToReturnSelf(Shift):
+    def fit(self, z_source, z_target):
+        super().fit(z_source, z_target)
+
+
+class WrongShape(Shift):
+    def transform(self, z):
+        return np.asarray(z)[:, :2]
+
+
+class GivesNaN(Shift):
+    def transform(self, z):
+        out = super().transform(z)
+        out[0, 0] = np.nan
+        return out

@@ -4,6 +4,7 @@ leaking between runs, and transfers that keep nothing or learn from degenerate d
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -680,6 +681,55 @@ def test_a_map_class_that_cannot_work_is_one_sentence(settings_for, overrides, m
     with pytest.raises(ConfigError) as raised:
         settings_for(*SMALL, *overrides)
     assert str(raised.value).startswith(message), str(raised.value)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("+transfer.map_params.kk=3",), "transfer.map_params={'kk': 3} is not allowed: "
+     "maps_of_our_own.Shift(**map_params) failed: TypeError: "),
+    (("transfer.map_class=maps_of_our_own.NeedsScale",), "transfer.map_params={} is not allowed: "
+     "maps_of_our_own.NeedsScale(**map_params) failed: TypeError: "),
+])
+def test_map_params_the_class_cannot_take_are_refused_before_the_run(settings_for, overrides, message):
+    """They failed at the transfer, after the exploration before it, with a TypeError traceback."""
+    from kt.config import ConfigError
+
+    with pytest.raises(ConfigError) as raised:
+        settings_for(*SMALL, "transfer=pa", "transfer.method=mine",
+                     "transfer.map_class=maps_of_our_own.Shift", *overrides)
+    assert str(raised.value).startswith(message), str(raised.value)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("ForgetsToReturnSelf", "fit(z_source, z_target) returned None, not the fitted map"),
+    ("WrongShape", "transform returned shape (500, 2) for 500 rows [q, x]; it must return one row of 4"),
+    ("GivesNaN", "transform returned NaN or infinite values in 1 of 500 rows"),
+])
+def test_a_map_class_that_misbehaves_at_the_transfer_is_one_sentence(settings_for, name, message):
+    """Tracebacks from deep inside kt (AttributeError, a numpy broadcast error, 'x_true contains
+    NaN'), which named neither the class nor what it returned."""
+    from kt.config import ConfigError
+
+    with pytest.raises(ConfigError, match=re.escape(f"transfer.map_class=maps_of_our_own.{name}: {message}")):
+        quiet_run(settings_for(*SMALL, "transfer=pa", "transfer.method=mine", "transfer.n_source=500",
+                               f"transfer.map_class=maps_of_our_own.{name}"))
+
+
+def test_a_class_taking_random_state_and_motor_dims_gets_them_as_lpa_does(settings_for):
+    """kt's LPA under another name gave 0.696 where transfer=lpa gave 0.686: it got neither the
+    number of joints nor LPA's per-run seed (and so other source data). Now it equals lpa's rows."""
+    lpa = quiet_run(settings_for(*SMALL))
+    mine = quiet_run(settings_for(*SMALL, "transfer.method=mylpa",
+                                  "transfer.map_class=maps_of_our_own.WrappedLPA"))
+    assert [r.pop("label") for r in mine] == ["mylpa@30"] * len(mine)
+    assert [{**r, "transfer": "lpa"} for r in mine] == [{k: v for k, v in r.items() if k != "label"} for r in lpa]
+
+
+def test_a_scratch_job_of_a_map_parameter_sweep_runs(settings_for):
+    """transfer=none,mine with a map parameter swept: the scratch jobs failed ('map_params ...
+    map_class is not set'); under transfer=none every transfer option is ignored, with a warning."""
+    settings = settings_for(*SMALL, "transfer=none", "+transfer.map_params.k=3")
+    assert settings.run_label == "scratch" and "transfer.map_params" in " ".join(settings.ineffective_options())
+    assert settings.science() == settings_for(*SMALL, "transfer=none").science()
 
 
 def test_the_density_filter_takes_a_map_class_with_log_density(settings_for):
