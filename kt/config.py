@@ -424,10 +424,9 @@ class Settings:
         data = asdict(self)
         data.pop("conditions")
         _drop_unset_map(data["transfer"])  # as before these keys existed: resume keeps working
-        if self.transfer.method == "none":
-            # No effect without a transfer; scratch jobs have always been hashed with uniform
-            # (none.yaml), so Settings() in Python hashes as kt-run does whatever it says here.
-            data["transfer"]["source_data"] = "uniform"
+        # Every key as composed, even those without effect: a preset's scratch condition is
+        # composed on transfer=lpa (source_data=correspondence) and transfer=none on none.yaml
+        # (uniform), and both hashes are in existing sweep folders (tests/test_config.py pins them).
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

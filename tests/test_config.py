@@ -43,8 +43,54 @@ def test_schema_defaults_are_the_default_run_and_scratch_hashes_stay(settings_fo
     for group in ("explorer", "transfer", "schedule"):
         assert asdict(getattr(schema, group)) == asdict(getattr(composed, group)), group
     assert settings_for("transfer=none").config_hash() == "2bf195e015462375"
-    scratch = Settings(transfer=TransferConfig(method="none", threshold=None)).validate()
-    assert scratch.config_hash() == "2bf195e015462375"  # source_data has no effect there
+
+
+# Every preset condition's config hash at seed 3, as kt-run records it in results.json (resume
+# compares it): kt 5c0ab22 made these. A change to config_hash or to a packaged config that moves
+# one makes kt-run refuse to resume the sweep folders made before it.
+PRESET_HASHES = {
+    "fig3a/pa@120": "51ed1e4b4ea2bbde",
+    "fig3a/pa@180": "021440d4b5db1f17",
+    "fig3a/pa@240": "569f0dccbde28930",
+    "fig3a/pa@60": "4d8380ad9bdc3cfb",
+    "fig3a/scratch": "4b661be698cdf84b",
+    "fig3b/lpa@120": "9c3104331530ec00",
+    "fig3b/lpa@180": "f8e9828080952543",
+    "fig3b/lpa@240": "c26091ee03e138d8",
+    "fig3b/lpa@60": "23c664d410045091",
+    "fig3b/scratch": "b2d06b3a3fc757c7",
+    "fig4/lpa@900": "5b776cd5c834bc41",
+    "fig4/scratch": "fdeffb62af0228e1",
+    "fig4_uniform/lpa@900": "063f45e600286b14",
+    "fig4_uniform/scratch": "5ef6b44b44e47aa7",
+    "fig5/lpa@900": "357e4e2f4c1e04d0",
+    "fig5/lpa@900_thr0.001": "34905aebecbc588f",
+    "fig5/lpa@900_thr0.005": "972bd6d5228093bd",
+    "fig5/lpa@900_thr0.01": "84d10b9d6cfb4a24",
+    "fig5/lpa@900_thr0.02": "c380b3a4479367c5",
+    "fig5/lpa@900_thr0.05": "83073e70f6439d2a",
+    "fig5/scratch": "a36ab5d96dd3b205",
+    "negative_transfer/decay600": "d5f01bdeb61f6d7b",
+    "negative_transfer/density0": "1267e9d54bf309c9",
+    "negative_transfer/density0.01": "bef40d98cc42c9b5",
+    "negative_transfer/density0.05": "0acd9d1025c3b5da",
+    "negative_transfer/density0_forget0.05": "e004a53dece7bcfe",
+    "negative_transfer/forget0.05": "33ace85659e85941",
+    "negative_transfer/lpa@900": "f99ea7172ec070cc",
+    "negative_transfer/mlp": "67b1f7d3ac5e4545",
+    "negative_transfer/oracle": "66019a15fd4b622f",
+    "negative_transfer/scratch": "6a927b13504348c4",
+    "negative_transfer/weight0.3": "063e98926fa4b1e8",
+}
+
+
+def test_every_preset_conditions_config_hash_stays(settings_for):
+    """bf375d0 hashed every run without transfer with source_data=uniform: the scratch jobs of
+    fig3a, fig3b, fig4 and fig5 (composed on transfer=lpa, so correspondence) got new hashes, and
+    kt-run refused to resume their folders ('results of a different configuration')."""
+    hashes = {key: settings_for(f"experiment={key.split('/')[0]}", f"condition={key.split('/')[1]}",
+                                "seed=3").config_hash() for key in PRESET_HASHES}
+    assert hashes == PRESET_HASHES
 
 
 @pytest.mark.parametrize("robot", group_options("robot"))
