@@ -177,9 +177,14 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"][known], recorded[known])}
         # Keys some files lack (an option that does nothing there, a field another kt version
         # did not have) say nothing about a difference: only keys every file recorded count.
-        # A run's length is none either: a shorter run is the longer one's first part (same
-        # seed, same rows up to its end), so runs of 300 s and 600 s make one curve.
-        keys = sorted(set.intersection(*(set(p) for p in parsed.values())) - SAME_CURVE_KEYS)
+        # A run's length is none either where a shorter run is the longer one's first part (same
+        # seed, same rows up to its end): without transfer, or with transfer.n_source set (by
+        # default a transfer maps as many source samples as the run is long).
+        keys = set.intersection(*(set(p) for p in parsed.values()))
+        if all(p.get("transfer.method") == "none" or p.get("transfer.n_source") is not None
+               for p in parsed.values()):
+            keys -= SAME_CURVE_KEYS
+        keys = sorted(keys)
         if preset is not None:  # a paper preset's condition: what differs from the preset's own
             differing = sorted({key for key in keys if key in preset
                                 for p in parsed.values() if p[key] != preset[key]})

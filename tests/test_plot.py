@@ -196,24 +196,35 @@ def test_runs_of_one_label_with_different_recorded_settings_are_kept_apart(tmp_p
 
 
 def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
-    """A 300 s run is the first part of the 600 s run of its seed: one scratch curve (drawn as the
-    reference), not 'scratch schedule.duration=300' beside 'scratch schedule.duration=600'."""
+    """A 300 s scratch run is the first part of the 600 s run of its seed: one scratch curve
+    (drawn as the reference), not 'scratch schedule.duration=300' beside '...=600'. A transfer
+    run is not, unless transfer.n_source fixes how much it maps (by default the run's length)."""
     short, long = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0), tuple(60.0 * i for i in range(11))
+    scratch = {"transfer.method": "none", "explorer.k": 3}
+    runs, transfers = tmp_path / "scratch", tmp_path / "transfers"
     for seed in (0, 1):
         for times in (short, long):
-            write_results(tmp_path / f"d{times[-1]:g}" / str(seed),
+            write_results(runs / f"d{times[-1]:g}" / str(seed),
                           rows_for("custom", "scratch", seed, scratch_rate, times=times),
-                          meta={"settings": {"explorer.k": 3, "schedule.duration": times[-1]}})
-    write_results(tmp_path / "k5", rows_for("custom", "scratch", 2, scratch_rate, times=long),
-                  meta={"settings": {"explorer.k": 5, "schedule.duration": 600.0}})
-    prepared, notes = report.prepare(load_all([tmp_path]))
+                          meta={"settings": {**scratch, "schedule.duration": times[-1]}})
+    write_results(runs / "k5", rows_for("custom", "scratch", 2, scratch_rate, times=long),
+                  meta={"settings": {**scratch, "explorer.k": 5, "schedule.duration": 600.0}})
+    prepared, notes = report.prepare(load_all([runs]))
     assert sorted(set(prepared["label"])) == ["scratch explorer.k=3", "scratch explorer.k=5"]
     assert not any("schedule.duration" in note for note in notes), notes
     k3 = prepared[prepared["label"] == "scratch explorer.k=3"]
     assert sorted(set(k3["seed"])) == [0, 1] and k3["time"].max() == 600.0
     assert len(k3) == 2 * len(long)  # the short runs' rows are the long runs' own
-    without_k5 = report.prepare(load_all([tmp_path / "d300", tmp_path / "d600"]))[0]
+    without_k5 = report.prepare(load_all([runs / "d300", runs / "d600"]))[0]
     assert set(without_k5["label"]) == {"scratch"}
+    for n_source, label in ((None, "lpa@60"), (500, "lpa@60 n=500")):
+        for times in (short, long):
+            write_results(transfers / label / f"d{times[-1]:g}",
+                          rows_for("custom", label, 0, scratch_rate, times=times, transfer="lpa"),
+                          meta={"settings": {"transfer.method": "lpa", "transfer.n_source": n_source,
+                                             "schedule.duration": times[-1]}})
+    labels = set(report.prepare(load_all([transfers]))[0]["label"])
+    assert labels == {"lpa@60 schedule.duration=300", "lpa@60 schedule.duration=600", "lpa@60 n=500"}
 
 
 def test_settings_that_differ_past_six_digits_still_get_two_labels(tmp_path):
