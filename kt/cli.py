@@ -448,7 +448,10 @@ def _check_launcher(args: list[str]) -> str | None:
 
     for arg in args:
         key, _, name = arg.partition("=")
-        if key == "hydra/launcher" and name == "submitit_slurm" and shutil.which("srun") is None:
+        sweeping = any(a in ("-m", "--multirun") or a.lower() == "hydra.mode=multirun" for a in args)
+        no_job = any(a in _NO_SINGLE_JOB[2:] for a in args)  # help, the config: nothing submitted
+        if key == "hydra/launcher" and name == "submitit_slurm" and sweeping and not no_job \
+                and shutil.which("srun") is None:
             # submitit asks for srun before any job is made, and fails with a traceback
             return ("hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has "
                     "no srun on its PATH: run it on a cluster's login node (hydra/launcher=joblib "

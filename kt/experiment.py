@@ -285,14 +285,12 @@ def _warn_if_source_limits_narrower(pair) -> None:
 
 def _warn_if_degrees(pair) -> None:
     """Joint limits are radians; limits beyond a full turn are almost surely degrees."""
-    for side in ("source", "target"):
-        limits = getattr(pair, side).limits_array
-        beyond = [j for j, (lo, hi) in enumerate(limits) if max(abs(lo), abs(hi)) > 2 * np.pi]
-        if beyond:
-            j = beyond[0]
-            log.warning("robot.%s.joint_limits[%d]=[%g, %g] reaches beyond a full turn (2 pi = 6.283): "
-                        "joint limits are radians (degrees? [-90, 90] degrees is [-1.5708, 1.5708])",
-                        side, j, limits[j, 0], limits[j, 1])
+    beyond = [f"robot.{side}.joint_limits[{j}]=[{lo:g}, {hi:g}]" for side in ("source", "target")
+              for j, (lo, hi) in enumerate(getattr(pair, side).limits_array)
+              if max(abs(lo), abs(hi)) > 2 * np.pi]
+    if beyond:
+        log.warning("%s reach%s beyond a full turn (2 pi = 6.283): joint limits are radians (degrees? "
+                    "[-90, 90] degrees is [-1.5708, 1.5708])", ", ".join(beyond), "es" if len(beyond) == 1 else "")
 
 
 def _warn_if_coarse_goal_cells(settings, arm) -> None:

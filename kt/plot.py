@@ -27,6 +27,7 @@ import sys
 import tempfile
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -68,7 +69,7 @@ def task_space_figure(pair, title: str, n: int = 6000, seed: int = 0) -> Figure:
     figure = _new_figure(5.5, 5.0)
     ax = figure.add_subplot()
     arms = ((pair.source, "source", "tab:blue"), (pair.target, "target", "tab:orange"))
-    for arm, name, color in arms:
+    for arm, name, color in (a for a in arms if a[0] is not None):  # target only: see _other_task_spaces
         x = arm.forward(arm.sample_joints(n, rng))
         lengths = ", ".join(f"{length:g}" for length in arm.lengths)
         ax.scatter(x[:, 0], x[:, 1], s=2, alpha=0.25, color=color, linewidths=0,
@@ -295,23 +296,21 @@ def _stem(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
-_ARM_KEYS = tuple(f"robot.{side}.{key}" for side in ("source", "target")
-                  for key in ("lengths", "joint_limits"))
-
-
-def _recorded_pairs(frame, robot: str) -> list:
-    """The arm pairs the runs of ``robot`` recorded in their results.json, most files first:
-    ``[(RobotPair, files), ...]`` (runs without transfer record no source arm: not counted)."""
-    from kt.robots import PlanarArm, RobotPair
+def _recorded_pairs(frame, robot: str, sides=("source", "target")) -> list:
+    """The arms the runs of ``robot`` recorded in their results.json, most files first:
+    ``[(pair, files), ...]``, each pair with the arms of ``sides`` (runs without transfer record
+    no source arm: they count only for ``sides=("target",)``; the other side is then None)."""
+    from kt.robots import PlanarArm
 
     if "settings" not in frame.columns:
         return []
+    keys = [f"robot.{side}.{key}" for side in sides for key in ("lengths", "joint_limits")]
     files = frame[frame["robot"] == robot].drop_duplicates("source_file")
     counts = {}
     for text in files["settings"].fillna(""):
         try:
             recorded = json.loads(text) if text else {}
-            arms = tuple(json.dumps(recorded[key]) for key in _ARM_KEYS)
+            arms = tuple(json.dumps(recorded[key]) for key in keys)
         except (ValueError, KeyError, TypeError):
             continue
         counts[arms] = counts.get(arms, 0) + 1
@@ -319,10 +318,10 @@ def _recorded_pairs(frame, robot: str) -> list:
     for arms, n in sorted(counts.items(), key=lambda item: -item[1]):
         values = [json.loads(v) for v in arms]
         try:
-            pair = RobotPair(robot, PlanarArm(values[0], values[1]), PlanarArm(values[2], values[3]))
+            made = {side: PlanarArm(values[2 * i], values[2 * i + 1]) for i, side in enumerate(sides)}
         except ValueError:  # a hand-edited results.json
             continue
-        pairs.append((pair, n))
+        pairs.append((SimpleNamespace(source=made.get("source"), target=made.get("target")), n))
     return pairs
 
 
@@ -340,8 +339,13 @@ def _other_task_spaces(robot: str, frame=None) -> Figure | None:
         try:
             pair = _load_pair(robot)
         except ValueError as error:
-            _say(f"warning: no task-space figure for robot {robot!r}: {error}")
-            return None
+            targets = _recorded_pairs(frame, robot, sides=("target",)) if frame is not None else []
+            if not targets:
+                _say(f"warning: no task-space figure for robot {robot!r}: {error}")
+                return None
+            # Runs without transfer record no source arm: the target's task space alone.
+            return task_space_figure(SimpleNamespace(source=None, target=targets[0][0].target),
+                                     f"Task space of the {robot} target (its runs record no source)")
     return task_space_figure(pair, f"Task spaces of the {robot} robots")
 
 

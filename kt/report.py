@@ -1030,10 +1030,12 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
                   "over seeds; transfer accuracy and reuse fraction per run.", "",
                   experiment_table(frame, experiment, robot), ""]
     lines += ["## Claims check", ""]
-    frame = claim_rows(frame)
+    every_run, frame = frame, claim_rows(frame)
     for title, experiments_read, claims in CLAIM_SECTIONS:
         lines += [f"### {title}", ""]
-        if not frame["experiment"].isin(experiments_read).any():  # one line, not a table of gaps
+        # No run of these presets at all: one line, not a table of gaps. Runs the claims leave
+        # out (another robot, tolerance, a variant) keep the table, which says what is missing.
+        if not every_run["experiment"].isin(experiments_read).any():
             run = " and ".join(f"`kt-run -m experiment={e} 'seed=range(10)'`" for e in experiments_read)
             lines += [f"{MISSING}: no {' or '.join(experiments_read)} results ({run}, or "
                       "`make reproduce`).", ""]

@@ -441,6 +441,16 @@ def eval_measure(arm, model, n_points, repeats, rng, brute_points=500):
             "n_points": n_points, "spacing": spacing}
 
 
+def huge_pages_mode() -> str:
+    """Linux's transparent-huge-page mode, the bracketed word of its setting ('madvise': pages
+    only for memory that asks, as numpy's large arrays do)."""
+    try:
+        text = Path("/sys/kernel/mm/transparent_hugepage/enabled").read_text()
+    except OSError:
+        return "unknown"
+    return text.split("[", 1)[1].split("]", 1)[0] if "[" in text else text.strip()
+
+
 def memory_latency(sizes_mb=(0.25, 4.0, 64.0), loads=2_000_000, repeats=3,
                    huge_pages: bool = True) -> dict:
     """Nanoseconds per dependent load (a pointer chase through a random cycle) in working sets of
@@ -448,7 +458,8 @@ def memory_latency(sizes_mb=(0.25, 4.0, 64.0), loads=2_000_000, repeats=3,
     transparent huge pages for large arrays (madvise); ``huge_pages=False`` turns that off for
     these arrays, to see how much of the cost is address translation (TLB misses)."""
     from numba import njit
-    from numpy._core import multiarray
+
+    multiarray = (getattr(np, "_core", None) or np.core).multiarray  # numpy 2 / numpy 1.x
 
     @njit(cache=False)
     def chase(following, steps):
@@ -712,8 +723,10 @@ def build_table(results, args) -> list[str]:
     small_pages = results.get("latency_small_pages")
     if small_pages:
         parts = [f"{fmt(np.median(v), 'ns')} at {mb:g} MB" for mb, v in small_pages.items()]
-        add("memory latency as above, numpy's huge pages off (4 KB pages: TLB misses too)",
-            median=None, spread_text=", ".join(parts), goal_text="(context for flatness)")
+        mode = results.get("huge_pages_mode", "unknown")
+        add(f"memory latency as above, numpy's huge-page request off (Linux THP mode: {mode}; "
+            "4 KB pages unless it is 'always')", median=None, spread_text=", ".join(parts),
+            goal_text="(context for flatness)")
     mem = results.get("memory")
     if mem:
         # The build's own peak: ru_maxrss if it rose during the build, else the RSS after it.
@@ -805,6 +818,7 @@ def main(argv=None) -> int:
     log("memory latency (pointer chase)")
     results["latency"] = memory_latency()
     results["latency_small_pages"] = memory_latency(huge_pages=False)
+    results["huge_pages_mode"] = huge_pages_mode()
     log("memory (fresh subprocess)")
     results["memory"] = memory_measure(100_000 if args.quick else 1_000_000, memory_budget, log=log)
     if not args.no_runs:

@@ -424,6 +424,9 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
     monkeypatch.setattr("shutil.which", lambda name: None)
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]).startswith(
         "hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has no srun")
+    for args in (["hydra/launcher=submitit_slurm"], ["-m", "--cfg", "job", "hydra/launcher=submitit_slurm"],
+                 ["-m", "--help", "hydra/launcher=submitit_slurm"]):
+        assert cli._check_launcher(args) is None, args  # no sweep is submitted
     monkeypatch.setattr("shutil.which", lambda name: f"/usr/bin/{name}")
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]) is None
     if importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None:

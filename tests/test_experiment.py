@@ -605,11 +605,13 @@ def test_limits_in_degrees_and_goal_cells_larger_than_the_arm_are_named_in_warni
         run(settings_for(*SMALL, "transfer=none", "explorer.goal_region=workspace"))
         assert not caplog.records
         run(settings_for(*SMALL, "transfer=none", "robot.name=deg",
-                         "robot.target.joint_limits=[[-90,0],[23,166]]"))
+                         "robot.target.joint_limits=[[-90,0],[23,166]]",
+                         "robot.source.joint_limits=[[-1.5,0],[0.4,166]]"))
         run(settings_for(*SMALL, "transfer=none", "explorer.goal_region=workspace", "explorer.goal_cell=5"))
     said = [r.getMessage() for r in caplog.records]
     assert said == [
-        "robot.target.joint_limits[0]=[-90, 0] reaches beyond a full turn (2 pi = 6.283): joint limits "
+        "robot.source.joint_limits[1]=[0.4, 166], robot.target.joint_limits[0]=[-90, 0], "
+        "robot.target.joint_limits[1]=[23, 166] reach beyond a full turn (2 pi = 6.283): joint limits "
         "are radians (degrees? [-90, 90] degrees is [-1.5708, 1.5708])",
         "explorer.goal_cell=5 m is at least the target's reach (1.1 m): the workspace goal region is a "
         "few such cells, far larger than the workspace (cells of a few cm, the default 0.02 m, follow "

@@ -443,6 +443,11 @@ def test_report_without_any_known_experiment(tmp_path):
                  "no fig5 results", "no fig4_uniform results", "no negative_transfer results"):
         assert line in text, line
     assert "| claim |" not in text and text.count(report.MISSING) == 5
+    # fig3b runs the claims cannot use (another tolerance) are no "no fig3b results".
+    write_results(tmp_path / "tol", rows_for("fig3b", "scratch", 0, scratch_rate),
+                  meta={"settings": {"evaluation.tolerance": 0.02}})
+    text = report.build_report(load_all([tmp_path]))
+    assert "no fig3a or fig3b results" not in text and "missing: no fig3b results" in text
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         jobs = dict(plot.figure_jobs(report.prepare(load_all([tmp_path]))[0]))
@@ -464,6 +469,12 @@ def test_a_robot_of_the_command_line_gets_the_task_spaces_its_runs_recorded(tmp_
     assert labels == ["source (links 0.5, 0.5 m)", "target (links 0.6, 0.6 m)"]
     assert ("recorded 2 different arm pairs; task_spaces_short2 shows the one of the most runs "
             "(2 results file(s))") in capsys.readouterr().err
+    # Runs without transfer record no source arm: the target's task space alone.
+    write_results(tmp_path / "scratch_only", rows_for("custom", "scratch", 0, scratch_rate, robot="solo"),
+                  meta={"settings": {"robot.target.lengths": [0.6, 0.6],
+                                     "robot.target.joint_limits": [[-1.0, 0.0], [0.4, 2.9]]}})
+    solo = dict(plot.figure_jobs(report.prepare(load_all([tmp_path / "scratch_only"]))[0]))["task_spaces_solo"]()
+    assert [t.get_text() for legend in solo.legends for t in legend.get_texts()] == ["target (links 0.6, 0.6 m)"]
     # Files without recorded arms fall back on conf/robot/NAME.yaml, or name the robot unknown.
     write_results(tmp_path / "old", rows_for("custom", "lpa@180", 0, scratch_rate, robot="other"))
     assert dict(plot.figure_jobs(report.prepare(load_all([tmp_path / "old"]))[0]))["task_spaces_other"]() is None

@@ -302,6 +302,23 @@ def test_ctrl_c_of_a_joblib_sweep_is_one_line_and_the_rerun_completes_identicall
     assert results_bytes(sweep, range(6)) == reference
 
 
+def test_a_loky_worker_ignores_ctrl_c_and_the_main_process_does_not(monkeypatch):
+    """What the test above cannot show every time (the traceback came now and then)."""
+    import multiprocessing
+
+    from kt.cli import _leave_ctrl_c_to_the_parent
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        _leave_ctrl_c_to_the_parent()
+        assert signal.getsignal(signal.SIGINT) is before  # the main process keeps Ctrl-C
+        monkeypatch.setattr(multiprocessing.current_process(), "name", "LokyProcess-3")
+        _leave_ctrl_c_to_the_parent()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 def test_count_sweep_jobs_follows_the_basic_sweeper():
     def config(task, params=None, target="hydra._internal.core_plugins.basic_sweeper.BasicSweeper"):
         return OmegaConf.create({"hydra": {"sweeper": {"_target_": target, "max_batch_size": None,
