@@ -6,6 +6,7 @@ may be written, calls ``kt.experiment.run`` and hands the rows to ``kt.results``
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import shlex
@@ -166,6 +167,38 @@ def _save_record(cfg: DictConfig, output_dir: Path) -> None:
         atomic_write_text(record / name, OmegaConf.to_yaml(node))
 
 
+def _chosen_robot_file_problem() -> str | None:
+    """One sentence if the robot file ``robot=NAME`` chose (packaged or in a ``--config-dir``)
+    lacks a source: or target: section: it composed with the schema's default arms."""
+    from importlib.resources import files
+
+    if not HydraConfig.initialized():
+        return None
+    runtime = HydraConfig.get().runtime
+    choice = runtime.choices.get("robot")
+    for source in runtime.config_sources if choice else ():
+        if source.schema == "file":
+            path = Path(source.path) / "robot" / f"{choice}.yaml"
+        elif source.schema == "pkg" and source.path == "kt.conf":
+            path = Path(str(files("kt.conf") / "robot" / f"{choice}.yaml"))
+        else:
+            continue
+        if path.is_file():  # the first in the search path is the one Hydra composed
+            problem = _robot_file_problem(str(path), path.stat().st_mtime_ns)
+            return f"robot={choice} is not allowed: {problem}" if problem else None
+    return None
+
+
+@functools.lru_cache(maxsize=64)
+def _robot_file_problem(path: str, _mtime_ns: int) -> str | None:
+    """``missing_section`` of one robot file, read once per version (OmegaConf.load: ~4 ms)."""
+    from omegaconf import OmegaConf
+
+    from kt.robots import missing_section
+
+    return missing_section(OmegaConf.to_container(OmegaConf.load(path)) or {}, path)
+
+
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     """Validate, run and write one job; return the results path (None if it was already done)."""
     from kt.experiment import run
@@ -177,6 +210,11 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if not _in_sweep():
             _discard_unused_run_dir(output_dir)
         _fail(str(error))
+    problem = _chosen_robot_file_problem()
+    if problem:
+        if not _in_sweep():
+            _discard_unused_run_dir(output_dir)
+        _fail(problem)
     config_hash = settings.config_hash()
     results = output_dir / RESULTS_NAME
     suspect = None  # the bytes of a results.csv taken for this job's interrupted write

@@ -174,14 +174,22 @@ def load_pair(name: str) -> RobotPair:
 _LOADED: dict = {}
 
 
-def _read_pair(name: str, data) -> RobotPair:
-    """The pair a robot file's contents give; ValueError naming a missing section."""
+def missing_section(data, where: str) -> str | None:
+    """One sentence if a robot file's contents lack ``source:`` or ``target:`` (each with
+    ``lengths`` and ``joint_limits``); Hydra would fill in the schema's default arms."""
     for side in ("source", "target"):
         section = data.get(side) if isinstance(data, dict) else None
         if not isinstance(section, dict) or not {"lengths", "joint_limits"} <= set(section):
-            raise ValueError(f"conf/robot/{name}.yaml gives no {side}: lengths and joint_limits (a "
-                             f"robot file gives source: and target:, each with lengths: and "
-                             f"joint_limits:, as conf/robot/two_link.yaml does)")
+            return (f"{where} gives no {side}: lengths and joint_limits (a robot file gives source: "
+                    f"and target:, each with lengths: and joint_limits:, as conf/robot/two_link.yaml does)")
+    return None
+
+
+def _read_pair(name: str, data) -> RobotPair:
+    """The pair a robot file's contents give; ValueError naming a missing section."""
+    problem = missing_section(data, f"conf/robot/{name}.yaml")
+    if problem:
+        raise ValueError(problem)
     return RobotPair(
         name=name,
         source=PlanarArm(data["source"]["lengths"], data["source"]["joint_limits"]),

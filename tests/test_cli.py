@@ -494,13 +494,22 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
         ("type", (f"--config-dir={folder}", "explorer.k=abc")),
         ("option", ("-cd", folder, "robot=wide3")),
         ("good", ("--config-dir", folder, "robot=wide2", *SMALL)))]
+    (robots / "half.yaml").write_text(
+        "name: half\ntarget:\n  lengths: [0.8, 0.4]\n  joint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n")
+    cases.append((tmp_path / "half", ("--config-dir", folder, "robot=half", *SMALL)))
     for cwd, _ in cases:
         cwd.mkdir()
-    typo, wrong_type, option, good = run_driver(cases)
+    typo, wrong_type, option, good, half = run_driver(cases)
+    # A robot file without source: ran with the schema's default source arms, silently.
+    assert half.returncode == 2 and output_lines(half) == [
+        f"kt-run: error: robot=half is not allowed: {robots / 'half.yaml'} gives no source: lengths "
+        "and joint_limits (a robot file gives source: and target:, each with lengths: and "
+        "joint_limits:, as conf/robot/two_link.yaml does)"], output_lines(half)
+    assert not (tmp_path / "half" / "run").exists()
     for result, expected in ((typo, "kt-run: error: transfer.treshold is not a config key"),
                              (wrong_type, "kt-run: error: explorer.k='abc' is not allowed"),
                              (option, "kt-run: error: robot='wide3' is not allowed: valid robot "
-                                      "configs: three_link, two_link, wide2")):
+                                      "configs: half, three_link, two_link, wide2")):
         lines = output_lines(result)
         assert result.returncode == 2 and len(lines) == 1 and lines[0].startswith(expected), lines
     assert good.returncode == 0, good.stdout + good.stderr
