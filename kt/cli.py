@@ -184,6 +184,10 @@ def _chosen_robot_file_problem() -> str | None:
         else:
             continue
         if path.is_file():  # the first in the search path is the one Hydra composed
+            # A file with a defaults list or a package header is composed from more than itself.
+            text = path.read_text()
+            if "defaults" in text or "@package" in text:
+                return None
             problem = _robot_file_problem(str(path), path.stat().st_mtime_ns)
             return f"robot={choice} is not allowed: {problem}" if problem else None
     return None
@@ -243,9 +247,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     try:
         rows = run(settings, progress=update)
     except ConfigError as error:  # found only while running: a map class of one's own misbehaving
-        if HydraConfig.initialized() and not _in_sweep():
-            _discard_unused_run_dir(output_dir)
-        _fail(str(error))
+        _fail(str(error))  # the run started: its log (and the fit's warnings) stay
     finally:
         if bar is not None:
             bar.close()
@@ -487,7 +489,8 @@ def _check_launcher(args: list[str]) -> str | None:
     for arg in args:
         key, _, name = arg.partition("=")
         sweeping = any(a in ("-m", "--multirun") or a.lower() == "hydra.mode=multirun" for a in args)
-        no_job = any(a in _NO_SINGLE_JOB[2:] for a in args)  # help, the config: nothing submitted
+        no_job = any(a.partition("=")[0] in _NO_SINGLE_JOB[2:] or a in ("-cjob", "-chydra", "-call")
+                     for a in args)  # help, the config (--cfg=job too): nothing is submitted
         if key == "hydra/launcher" and name == "submitit_slurm" and sweeping and not no_job \
                 and shutil.which("srun") is None:
             # submitit asks for srun before any job is made, and fails with a traceback

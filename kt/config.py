@@ -178,13 +178,7 @@ class TransferConfig:
             _check(isinstance(self.method, str) and self.method.strip() != "" and "@" not in self.method
                    and " " not in self.method, "transfer.method", self.method,
                    "a method's name is one word (it begins its runs' labels: NAME@180)")
-            cls = self._map_class()
-            try:  # the parameters, checked now rather than at the transfer
-                cls(**map_arguments(cls, self.map_params, motor_dims=2, random_state=0))
-            except Exception as error:
-                raise ConfigError(f"transfer.map_params={dict(self.map_params)!r} is not allowed: "
-                                  f"{self.map_class}(**map_params) failed: {type(error).__name__}: "
-                                  f"{error}") from None
+            self._map_class()  # its parameters: check_map_params, which knows the robot
         if self.threshold is not None:
             _positive("transfer.threshold", self.threshold)
         if self.n_source is not None:
@@ -217,6 +211,19 @@ class TransferConfig:
         _integer("transfer.mlp_epochs", self.mlp_epochs, 1, "it must be an integer >= 1")
         _check(0 <= self.filter_quantile < 1, "transfer.filter_quantile", self.filter_quantile,
                "it must be a fraction in [0, 1)")
+
+    def check_map_params(self, motor_dims: int) -> None:
+        """Make the map class of one's own with its parameters, as the transfer will (with the
+        robot's ``motor_dims``): a constructor's error now, not after the exploration before it."""
+        if self.method == "none" or self.map_class is None:
+            return
+        cls = self._map_class()
+        try:
+            cls(**map_arguments(cls, self.map_params, motor_dims=motor_dims, random_state=0))
+        except Exception as error:
+            raise ConfigError(f"transfer.map_params={dict(self.map_params)!r} is not allowed: "
+                              f"{self.map_class}(**map_params) failed: {type(error).__name__}: "
+                              f"{error}") from None
 
     def _map_class(self) -> type:
         """The class transfer.map_class names (imported; ConfigError if it cannot be)."""
@@ -294,6 +301,7 @@ class Settings:
         self.robot.validate()
         self.explorer.validate()
         self.transfer.validate()
+        self.transfer.check_map_params(len(self.robot.target.lengths))
         self.schedule.validate(self.transfer)
         self.evaluation.validate()
         samples = self.schedule.duration * self.explorer.rate

@@ -159,7 +159,13 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
         seed = int(rng.integers(2**31 - 1)) if takes_random_state(cls) and \
             "random_state" not in cfg.map_params else 0
         params = map_arguments(cls, cfg.map_params, motor_dims=d, random_state=seed)
-    domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
+    try:
+        domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
+    except Exception as error:
+        if cfg.map_class is None:
+            raise
+        raise ConfigError(f"transfer.map_class={cfg.map_class}: making or fitting the map failed: "
+                          f"{type(error).__name__}: {error}") from None
     for message in messages:  # regularised or merged clusters, EM not converged: one line each
         log.warning("domain map fit: %s", message)
     q_s = source_data(pair, settings, q_t, rng)

@@ -343,6 +343,10 @@ def _other_task_spaces(robot: str, frame=None) -> Figure | None:
             if not targets:
                 _say(f"warning: no task-space figure for robot {robot!r}: {error}")
                 return None
+            if len(targets) > 1:
+                _say(f"warning: the runs of robot {robot!r} recorded {len(targets)} different target "
+                     f"arms; task_spaces_{robot} shows the one of the most runs ({targets[0][1]} "
+                     "results file(s))")
             # Runs without transfer record no source arm: the target's task space alone.
             return task_space_figure(SimpleNamespace(source=None, target=targets[0][0].target),
                                      f"Task space of the {robot} target (its runs record no source)")

@@ -60,3 +60,23 @@ class GivesNaN(Shift):
         out = super().transform(z)
         out[0, 0] = np.nan
         return out
+
+
+class PerJoint(ProcrustesAnalysis):
+    """Needs the number of joints (no default) and one gain per joint; checks both."""
+
+    def __init__(self, motor_dims, gains=None):
+        if gains is not None and len(gains) != motor_dims:
+            raise ValueError(f"gains needs one value per joint ({motor_dims})")
+        super().__init__()
+        self.motor_dims, self.gains = motor_dims, gains
+
+    def fit(self, z_source, z_target):
+        if z_source.shape[1] != self.motor_dims + 2:
+            raise ValueError(f"rows of {z_source.shape[1]} columns for {self.motor_dims} joints")
+        return super().fit(z_source, z_target)
+
+
+class FailsToFit(Shift):
+    def fit(self, z_source, z_target):
+        raise RuntimeError("singular matrix")

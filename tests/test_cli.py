@@ -425,6 +425,7 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]).startswith(
         "hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has no srun")
     for args in (["hydra/launcher=submitit_slurm"], ["-m", "--cfg", "job", "hydra/launcher=submitit_slurm"],
+                 ["-m", "--cfg=job", "hydra/launcher=submitit_slurm"], ["-m", "-cjob", "hydra/launcher=submitit_slurm"],
                  ["-m", "--help", "hydra/launcher=submitit_slurm"]):
         assert cli._check_launcher(args) is None, args  # no sweep is submitted
     monkeypatch.setattr("shutil.which", lambda name: f"/usr/bin/{name}")
@@ -497,9 +498,13 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     (robots / "half.yaml").write_text(
         "name: half\ntarget:\n  lengths: [0.8, 0.4]\n  joint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n")
     cases.append((tmp_path / "half", ("--config-dir", folder, "robot=half", *SMALL)))
+    # A file composed from another (a defaults list) has the sections it inherits.
+    (robots / "inherit.yaml").write_text("defaults:\n  - two_link\n\nname: inherit\n")
+    cases.append((tmp_path / "inherit", ("--config-dir", folder, "robot=inherit", *SMALL)))
     for cwd, _ in cases:
         cwd.mkdir()
-    typo, wrong_type, option, good, half = run_driver(cases)
+    typo, wrong_type, option, good, half, inherit = run_driver(cases)
+    assert inherit.returncode == 0, inherit.stdout + inherit.stderr
     # A robot file without source: ran with the schema's default source arms, silently.
     assert half.returncode == 2 and output_lines(half) == [
         f"kt-run: error: robot=half is not allowed: {robots / 'half.yaml'} gives no source: lengths "
@@ -509,7 +514,7 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     for result, expected in ((typo, "kt-run: error: transfer.treshold is not a config key"),
                              (wrong_type, "kt-run: error: explorer.k='abc' is not allowed"),
                              (option, "kt-run: error: robot='wide3' is not allowed: valid robot "
-                                      "configs: half, three_link, two_link, wide2")):
+                                      "configs: half, inherit, three_link, two_link, wide2")):
         lines = output_lines(result)
         assert result.returncode == 2 and len(lines) == 1 and lines[0].startswith(expected), lines
     assert good.returncode == 0, good.stdout + good.stderr

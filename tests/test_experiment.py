@@ -726,6 +726,30 @@ def test_a_class_taking_random_state_and_motor_dims_gets_them_as_lpa_does(settin
     assert [{**r, "transfer": "lpa"} for r in mine] == [{k: v for k, v in r.items() if k != "label"} for r in lpa]
 
 
+def test_a_class_is_checked_with_the_robots_number_of_joints(settings_for):
+    """The check made the class with motor_dims=2 whatever the robot: three gains for the
+    three-link arm were refused, two passed and the run failed at the transfer."""
+    from kt.config import ConfigError
+
+    three = ("robot=three_link", "schedule=three_link", "schedule.duration=300",
+             "schedule.eval_every=100", "schedule.transfer_at=200", "transfer=pa", "transfer.method=pj",
+             "transfer.map_class=maps_of_our_own.PerJoint")
+    rows = quiet_run(settings_for(*three, "++transfer.map_params.gains=[1,1,1]"))
+    assert rows[-1]["n_transferred"] > 0  # fitted with motor_dims=3 (fit checks the columns)
+    with pytest.raises(ConfigError, match=r"PerJoint\(\*\*map_params\) failed: ValueError: gains "
+                                          r"needs one value per joint \(3\)"):
+        settings_for(*three, "++transfer.map_params.gains=[1,1]")
+
+
+def test_a_fit_that_raises_is_one_sentence_naming_the_class(settings_for):
+    from kt.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^transfer.map_class=maps_of_our_own.FailsToFit: making or "
+                                          r"fitting the map failed: RuntimeError: singular matrix$"):
+        quiet_run(settings_for(*SMALL, "transfer=pa", "transfer.method=mine",
+                               "transfer.map_class=maps_of_our_own.FailsToFit"))
+
+
 def test_a_scratch_job_of_a_map_parameter_sweep_runs(settings_for):
     """transfer=none,mine with a map parameter swept: the scratch jobs failed ('map_params ...
     map_class is not set'); under transfer=none every transfer option is ignored, with a warning."""
