@@ -184,10 +184,6 @@ def _chosen_robot_file_problem() -> str | None:
         else:
             continue
         if path.is_file():  # the first in the search path is the one Hydra composed
-            # A file with a defaults list or a package header is composed from more than itself.
-            text = path.read_text()
-            if "defaults" in text or "@package" in text:
-                return None
             problem = _robot_file_problem(str(path), path.stat().st_mtime_ns)
             return f"robot={choice} is not allowed: {problem}" if problem else None
     return None
@@ -195,12 +191,15 @@ def _chosen_robot_file_problem() -> str | None:
 
 @functools.lru_cache(maxsize=64)
 def _robot_file_problem(path: str, _mtime_ns: int) -> str | None:
-    """``missing_section`` of one robot file, read once per version (OmegaConf.load: ~4 ms)."""
+    """``missing_section`` of one robot file, read once per version (OmegaConf.load: ~4 ms);
+    None for a file with a defaults list or a package header, composed from more than itself."""
     from omegaconf import OmegaConf
 
     from kt.robots import missing_section
 
-    return missing_section(OmegaConf.to_container(OmegaConf.load(path)) or {}, path)
+    if "defaults" in (text := Path(path).read_text()) or "@package" in text:
+        return None
+    return missing_section(OmegaConf.to_container(OmegaConf.create(text)) or {}, path)
 
 
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
@@ -324,7 +323,7 @@ def _check_overrides(args: list[str]) -> str | None:
     except Exception:
         return None  # a syntax error: Hydra explains those well
     schema = OmegaConf.structured(Settings)
-    multirun = any(a in ("-m", "--multirun") or a.lower() == "hydra.mode=multirun" for a in args)
+    multirun = _multirun(args)
     for override in overrides:
         key = override.key_or_group
         if override.package is not None or key.startswith("hydra") or override.type.name == "DEL":
@@ -359,6 +358,11 @@ def _check_overrides(args: list[str]) -> str | None:
             except (ConfigKeyError, ConfigAttributeError):
                 continue  # inside a free mapping (conditions.*): Hydra decides
     return None
+
+
+def _multirun(args: list[str]) -> bool:
+    """Does the command line ask for a sweep (``-m``, ``--multirun``, ``hydra.mode=MULTIRUN``)?"""
+    return any(a in ("-m", "--multirun") or a.lower() == "hydra.mode=multirun" for a in args)
 
 
 def _config_dirs(args: list[str]) -> tuple[list[Path], list[str]]:
@@ -486,13 +490,11 @@ def _check_launcher(args: list[str]) -> str | None:
     import shutil
     from importlib.resources import files
 
+    submits = _multirun(args) and not any(  # not for help or the config (--cfg=job too)
+        a.partition("=")[0] in _NO_SINGLE_JOB[2:] or a in ("-cjob", "-chydra", "-call") for a in args)
     for arg in args:
         key, _, name = arg.partition("=")
-        sweeping = any(a in ("-m", "--multirun") or a.lower() == "hydra.mode=multirun" for a in args)
-        no_job = any(a.partition("=")[0] in _NO_SINGLE_JOB[2:] or a in ("-cjob", "-chydra", "-call")
-                     for a in args)  # help, the config (--cfg=job too): nothing is submitted
-        if key == "hydra/launcher" and name == "submitit_slurm" and sweeping and not no_job \
-                and shutil.which("srun") is None:
+        if key == "hydra/launcher" and name == "submitit_slurm" and submits and shutil.which("srun") is None:
             # submitit asks for srun before any job is made, and fails with a traceback
             return ("hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has "
                     "no srun on its PATH: run it on a cluster's login node (hydra/launcher=joblib "

@@ -202,7 +202,6 @@ class TransferConfig:
         # Under transfer=none the filter does nothing, and ineffective_options says so.
         density = self.method in ("lpa", "none") or (
             self.map_class is not None and callable(getattr(self._map_class(), "log_density", None)))
-
         _check(self.filter == "none" or density, "transfer.filter", self.filter,
                "the density filter needs transfer=lpa (it uses LPA's mixture model), or a map "
                "class of one's own with log_density(z)")
@@ -454,16 +453,6 @@ def map_arguments(cls: type, map_params: dict, motor_dims: int, random_state: in
         if name in accepted and name not in arguments:
             arguments[name] = value
     return arguments
-
-
-def takes_random_state(cls: type) -> bool:
-    """Does the map class's constructor take ``random_state`` (so a run draws one for it)?"""
-    import inspect
-
-    try:
-        return "random_state" in inspect.signature(cls).parameters
-    except (TypeError, ValueError):
-        return False
 
 
 def _drop_unset_map(transfer: dict) -> None:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kt.config import ConfigError, Settings, map_arguments, takes_random_state
+from kt.config import ConfigError, Settings, map_arguments
 from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
 from kt.explore import Forgetting, GoalBabbling
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse
@@ -153,12 +153,11 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
                       n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
                       random_state=int(rng.integers(2**31 - 1)))
     elif cfg.map_class is not None:  # a map of one's own: map_params, and what LPA gets if it asks
-        cls = map_class(cfg.method, cfg.map_class)
-        # A class taking random_state draws it as LPA does, so it sees LPA's source data for the
-        # seed; one that does not sees PA's.
-        seed = int(rng.integers(2**31 - 1)) if takes_random_state(cls) and \
-            "random_state" not in cfg.map_params else 0
-        params = map_arguments(cls, cfg.map_params, motor_dims=d, random_state=seed)
+        params = map_arguments(map_class(cfg.method, cfg.map_class), cfg.map_params, motor_dims=d,
+                               random_state=0)
+        if "random_state" in params and "random_state" not in cfg.map_params:
+            # Drawn as LPA's is, so the map sees LPA's source data for the seed (without, PA's).
+            params["random_state"] = int(rng.integers(2**31 - 1))
     try:
         domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
     except Exception as error:
