@@ -275,8 +275,11 @@ def test_ctrl_c_of_a_joblib_sweep_is_one_line_and_the_rerun_completes_identicall
     sweep = tmp_path / "sweep"
     args = [_kt_run(), "-m", "seed=range(6)", *TINY, f"hydra.sweep.dir={sweep}",
             "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    # As from a terminal: Python turns SIGINT into KeyboardInterrupt only if it did not inherit
+    # SIG_IGN, which a shell's background job (nohup ... &, some CI runners) hands down.
     process = subprocess.Popen(args, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not completed(sweep) and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
