@@ -327,30 +327,25 @@ def _recorded_pairs(frame, robot: str, sides=("source", "target")) -> list:
 
 def _other_task_spaces(robot: str, frame=None) -> Figure | None:
     """Task spaces of a robot pair the paper does not have: the arms its runs recorded (robots
-    defined on the command line have no file), else ``conf/robot/ROBOT.yaml``; None (with a
-    warning) if neither is there."""
-    pairs = _recorded_pairs(frame, robot) if frame is not None else []
-    if len(pairs) > 1:
-        _say(f"warning: the runs of robot {robot!r} recorded {len(pairs)} different arm pairs; "
-             f"task_spaces_{robot} shows the one of the most runs ({pairs[0][1]} results file(s))")
-    if pairs:
-        pair = pairs[0][0]
-    else:
+    defined on the command line have no file), else ``conf/robot/ROBOT.yaml``, else the target
+    arm alone (runs without transfer record no source); None (with a warning) if none is there."""
+    pairs, what = (_recorded_pairs(frame, robot) if frame is not None else []), "arm pairs"
+    if not pairs:
         try:
-            pair = _load_pair(robot)
+            return task_space_figure(_load_pair(robot), f"Task spaces of the {robot} robots")
         except ValueError as error:
-            targets = _recorded_pairs(frame, robot, sides=("target",)) if frame is not None else []
-            if not targets:
+            pairs, what = (_recorded_pairs(frame, robot, sides=("target",)) if frame is not None
+                           else []), "target arms"
+            if not pairs:
                 _say(f"warning: no task-space figure for robot {robot!r}: {error}")
                 return None
-            if len(targets) > 1:
-                _say(f"warning: the runs of robot {robot!r} recorded {len(targets)} different target "
-                     f"arms; task_spaces_{robot} shows the one of the most runs ({targets[0][1]} "
-                     "results file(s))")
-            # Runs without transfer record no source arm: the target's task space alone.
-            return task_space_figure(SimpleNamespace(source=None, target=targets[0][0].target),
-                                     f"Task space of the {robot} target (its runs record no source)")
-    return task_space_figure(pair, f"Task spaces of the {robot} robots")
+    if len(pairs) > 1:
+        _say(f"warning: the runs of robot {robot!r} recorded {len(pairs)} different {what}; "
+             f"task_spaces_{robot} shows the one of the most runs ({pairs[0][1]} results file(s))")
+    pair = pairs[0][0]
+    title = (f"Task spaces of the {robot} robots" if pair.source is not None
+             else f"Task space of the {robot} target (its runs record no source)")
+    return task_space_figure(pair, title)
 
 
 # --------------------------------------------------------------------------- writing
