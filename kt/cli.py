@@ -383,6 +383,52 @@ def _config_dirs(args: list[str]) -> tuple[list[Path], list[str]]:
     return folders, rest
 
 
+def _check_config_files(args: list[str]) -> str | None:
+    """One sentence for the first YAML file of a ``--config-dir`` folder (its top level and kt's
+    group folders) that is not valid YAML, or, in a group file, has a key the schema does not
+    have (``lenghts:``). Hydra prints a yaml traceback for the first and a six-line dump for the
+    second. Every file is read, chosen or not: Hydra reads any of them a preset names."""
+    import yaml
+    from omegaconf import OmegaConf
+
+    from kt.config import Settings
+
+    schema = None
+    for folder in _config_dirs(args)[0]:
+        groups = [g for g in CONFIG_GROUPS if (folder / g).is_dir()]
+        paths = [*sorted(folder.glob("*.yaml")), *(p for g in groups for p in sorted((folder / g).glob("*.yaml")))]
+        for path in paths:
+            try:
+                content = yaml.safe_load(path.read_text())
+            except yaml.YAMLError as error:
+                mark = getattr(error, "problem_mark", None)
+                where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+                problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+                return f"{path} is not valid YAML{where}: {problem}; mend it or move it out of the config dir"
+            except (OSError, UnicodeDecodeError) as error:
+                return f"{path} cannot be read ({error}); mend it or move it out of the config dir"
+            group = path.parent.name if path.parent != folder else None
+            if content is not None and not isinstance(content, dict):
+                return f"{path} is not a mapping of keys to values (it holds a {type(content).__name__})"
+            if group in (None, "experiment") or not content or "defaults" in content \
+                    or "@package" in path.read_text():
+                continue  # a preset or a file composed from others: Hydra places its keys
+            schema = OmegaConf.structured(Settings) if schema is None else schema
+            for key in _dotted_keys(content):
+                unknown = _unknown_key(schema, f"{group}.{key}")
+                if unknown:
+                    return f"{path}: {unknown}"
+    return None
+
+
+def _dotted_keys(mapping: dict, prefix: str = ""):
+    """Every key of a nested mapping, dotted (``target.lengths``); into mappings only."""
+    for key, value in mapping.items():
+        yield f"{prefix}{key}"
+        if isinstance(value, dict):
+            yield from _dotted_keys(value, f"{prefix}{key}.")
+
+
 def _unknown_key(schema, key: str) -> str | None:
     """One sentence if the dotted ``key`` names no field of the schema; None if it does, or if it
     lies inside a free mapping (``conditions.*``) or a list, which the schema does not fix."""
@@ -516,8 +562,8 @@ def _check_launcher(args: list[str]) -> str | None:
 def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
-    message = (_check_overrides(args) or _check_launcher(args) or _check_jobs(args)
-               or _check_output_dir(args) or _check_single_preset(args))
+    message = (_check_config_files(args) or _check_overrides(args) or _check_launcher(args)
+               or _check_jobs(args) or _check_output_dir(args) or _check_single_preset(args))
     if message:
         _fail(message)
     try:

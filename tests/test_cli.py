@@ -521,6 +521,29 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     assert (tmp_path / "good" / "run" / RESULTS_NAME).is_file()
 
 
+def test_a_broken_file_in_a_config_dir_is_one_sentence(tmp_path):
+    """A YAML syntax error in one's own robot file was a yaml traceback of 40 lines, a misspelled
+    key (``lenghts:``) Hydra's six-line dump."""
+    cases = []
+    for name, text in (("syntax", "name: s\nsource:\n  lengths: [0.5, 0.5\n  joint_limits: [[0, 1], [0, 1]]\n"),
+                       ("key", "name: k\nsource:\n  lengths: [0.5, 0.5]\n  joint_limits: [[0, 1], [0, 1]]\n"
+                               "target:\n  lenghts: [0.7, 0.4]\n  joint_limits: [[0, 1], [0, 1]]\n"),
+                       ("list", "- 1\n- 2\n")):
+        (tmp_path / name / "conf" / "robot").mkdir(parents=True)
+        (tmp_path / name / "conf" / "robot" / "mine.yaml").write_text(text)
+        cases.append((tmp_path / name, ("--config-dir", str(tmp_path / name / "conf"), "robot=mine", *SMALL)))
+    syntax, key, listed = run_driver(cases)
+    path = {name: tmp_path / name / "conf" / "robot" / "mine.yaml" for name in ("syntax", "key", "list")}
+    assert output_lines(syntax) == [f"kt-run: error: {path['syntax']} is not valid YAML (line 4, column 15): "
+                                    "expected ',' or ']', but got ':'; mend it or move it out of the config dir"]
+    assert output_lines(key) == [f"kt-run: error: {path['key']}: robot.target.lenghts is not a config key: "
+                                 "robot.target has lengths, joint_limits"]
+    assert output_lines(listed) == [f"kt-run: error: {path['list']} is not a mapping of keys to values (it "
+                                    "holds a list)"]
+    for name, result in zip(path, (syntax, key, listed)):
+        assert result.returncode == 2 and not (tmp_path / name / "run").exists()
+
+
 def test_a_transfer_map_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
     """The README's recipe: a class in a module of one's own, one YAML in a --config-dir's
     transfer/ folder, and kt-run runs it under its own name, kt-plot draws it."""
