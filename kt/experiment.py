@@ -197,7 +197,8 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
     q_hat, x_hat, errors = mapped.q_hat, mapped.x_hat, mapped.errors
     keep = np.isfinite(errors)
     if cfg.threshold is not None:
-        keep &= errors < cfg.threshold  # the paper's ground-truth filter (Fig. 5)
+        # The paper's ground-truth filter (Fig. 5); at most the threshold, as transfer_accuracy counts.
+        keep &= errors <= cfg.threshold
     if cfg.filter == "density":
         # No ground truth: keep source points as typical, under the correspondences' own mixture
         # model, as all but the filter_quantile least typical correspondences.
