@@ -55,6 +55,52 @@ def _integer(key: str, value: Any, low: int, allowed: str) -> None:
     _check(isinstance(value, int) and not isinstance(value, bool) and value >= low, key, value, allowed)
 
 
+def _normalise(node: Any, key: str = "") -> None:
+    """Give every field of a settings dataclass (and those nested in it) the type its schema
+    names, as Hydra's composition does: ints and numpy numbers in float fields as floats, numpy
+    integers in int fields as ints, arrays and tuples of numbers as lists, a mapping in a nested
+    settings field as its dataclass. From Python, ``duration=300`` and ``duration=300.0`` are then
+    one configuration, with one config hash and one curve. A value of the wrong kind (a string or
+    a bool for a number) is one ConfigError naming its key."""
+    import dataclasses
+    import numbers
+    import typing
+
+    hints = typing.get_type_hints(type(node))
+    for f in dataclasses.fields(node):
+        name, kind, value = f"{key}{f.name}", hints[f.name], getattr(node, f.name)
+        optional = typing.get_origin(kind) is typing.Union and type(None) in typing.get_args(kind)
+        if optional:
+            kind = next(a for a in typing.get_args(kind) if a is not type(None))
+        if value is None and optional:
+            continue
+        if dataclasses.is_dataclass(kind):
+            if isinstance(value, typing.Mapping):
+                try:
+                    value = kind(**value)
+                except TypeError as error:
+                    raise ConfigError(f"{name}={dict(value)!r} is not allowed: {error}") from None
+            _check(isinstance(value, kind), name, value, f"it must be a {kind.__name__} or a mapping of its keys")
+            _normalise(value, f"{name}.")
+        elif kind in (float, int):
+            real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            _check(real, name, value, f"it must be a{'n integer' if kind is int else ' number'}"
+                   + (" or None" if optional else ""))
+            if kind is float:
+                value = float(value)
+            elif isinstance(value, numbers.Integral):
+                value = int(value)  # a float stays, for the range check to name
+        elif typing.get_origin(kind) is list and hasattr(value, "tolist"):
+            value = value.tolist()  # a numpy array
+        elif typing.get_origin(kind) is list and isinstance(value, tuple):
+            value = list(value)
+        if typing.get_args(kind) == (float,) and isinstance(value, list):
+            value = [float(v) if isinstance(v, numbers.Real) and not isinstance(v, bool) else v for v in value]
+        elif f.name == "joint_limits" and isinstance(value, list):
+            value = [p.tolist() if hasattr(p, "tolist") else list(p) if isinstance(p, tuple) else p for p in value]
+        setattr(node, f.name, value)
+
+
 @dataclass
 class ArmConfig:
     lengths: List[float] = field(default_factory=lambda: [0.7, 0.4])
@@ -293,6 +339,7 @@ class Settings:
     conditions: Dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> "Settings":
+        _normalise(self)
         _check(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "it must be an integer >= 0")
         _check(self.label != "scratch" or self.transfer.method == "none", "label", self.label,
                f"scratch names the runs without transfer, the reference kt-plot compares every "
@@ -308,6 +355,10 @@ class Settings:
                f"a run may store at most {MAX_SAMPLES:,} samples (about 8 GB), and "
                f"{self.schedule.duration:g} s x explorer.rate {self.explorer.rate:g}/s is {samples:,.0f}")
         self._check_evaluation_size()
+        if self.transfer.method != "none" and self.transfer.n_source is not None:
+            _check(samples + self.transfer.n_source <= MAX_SAMPLES, "transfer.n_source", self.transfer.n_source,
+                   f"a run may store at most {MAX_SAMPLES:,} samples (about 8 GB), its own "
+                   f"{samples:,.0f} and the transferred ones together")
         if self.transfer.method != "none":
             own = self.explorer.samples_by(self.schedule.transfer_at)
             needed = 2 * len(self.robot.target.lengths) + 3
@@ -412,6 +463,7 @@ class Settings:
         (``_no_effect``; a run without transfer has no transfer options, transfer time or
         source robot). results.json records them; kt-plot keeps runs
         of one label apart when they differ."""
+        _normalise(self)
         data = asdict(self)
         for key in ("conditions", "seed", "label", "experiment", "condition"):
             data.pop(key)
@@ -428,6 +480,7 @@ class Settings:
 
     def config_hash(self) -> str:
         """A stable hash of everything that decides the results (not the label alone)."""
+        _normalise(self)  # 300 and 300.0 hash alike, as kt-run's composed floats
         data = asdict(self)
         data.pop("conditions")
         _drop_unset_map(data["transfer"])  # as before these keys existed: resume keeps working

@@ -375,7 +375,7 @@ def _atomic_write(path: Path, write, inputs: set[Path]) -> None:
 
 def save_figure(figure: Figure, directory: Path, stem: str, inputs=frozenset()) -> list[Path]:
     """Write ``figure`` as ``directory/stem.png`` and ``.pdf`` atomically; return the paths."""
-    paths = []
+    paths, directory = [], Path(directory)
     for fmt in FORMATS:
         path = directory / f"{stem}.{fmt}"
         _atomic_write(path, lambda tmp, f=fmt: figure.savefig(tmp, format=f, dpi=150), set(inputs))

@@ -210,7 +210,9 @@ def _check_whole(path: Path, n_rows: int) -> None:
 
 
 def find_results(directories) -> list[Path]:
-    """Every ``results.csv`` under the given directories (or files), sorted."""
+    """Every ``results.csv`` under the given directories (or files; one path alone too), sorted."""
+    if isinstance(directories, (str, os.PathLike)):
+        directories = [directories]
     found = []
     for directory in directories:
         directory = Path(directory)
@@ -231,6 +233,8 @@ def load_all(directories) -> pd.DataFrame:
 
     Unusable files are skipped with a warning naming each one; no usable file at all is an error.
     """
+    if isinstance(directories, (str, os.PathLike)):
+        directories = [directories]
     paths = find_results(directories)
     if not paths:
         raise ResultsError(f"no {RESULTS_NAME} found under {', '.join(map(str, directories))}")

@@ -70,7 +70,7 @@ def _check_number(name, value, low, integer=False, allow_none=False, high=None):
     kind = (int, np.integer) if integer else (int, float, np.integer, np.floating)
     bad_type = not isinstance(value, kind) or isinstance(value, bool)
     if bad_type or not np.isfinite(value) or value < low or (high is not None and value > high):
-        allowed = f"an {'integer' if integer else 'number'} >= {low}"
+        allowed = f"{'an integer' if integer else 'a number'} >= {low}"
         allowed += f" and <= {high}" if high is not None else ""
         raise ValueError(f"{name} must be {allowed}{' or None' if allow_none else ''}, "
                          f"got {value!r}")

@@ -313,6 +313,36 @@ def test_config_hash_follows_what_decides_the_results(settings_for):
     assert preset.config_hash() == settings_for("experiment=fig3a", "condition=pa@60").config_hash()
 
 
+def test_settings_from_python_take_the_schemas_types_as_kt_run_composes_them(settings_for):
+    """From a notebook, duration=300 (an int), numpy scalars and arrays: kt-run's floats made
+    another config hash (kt-run refused to resume the folder) and another curve in kt-plot, an
+    array of lengths could not be written to results.json, numpy joint limits were refused."""
+    import json
+
+    import numpy as np
+
+    from kt.config import ArmConfig, RobotConfig
+
+    composed = settings_for("transfer=pa", "schedule.duration=300", "schedule.transfer_at=120", "seed=4")
+    given = Settings(transfer=TransferConfig(method="pa"), seed=np.int64(4),
+                     schedule=ScheduleConfig(duration=300, eval_every=np.float32(60), transfer_at=120),
+                     robot=RobotConfig(source={"lengths": (0.5, 0.5), "joint_limits": composed.robot.source.joint_limits},
+                                       target=ArmConfig(np.array([0.7, 0.4]),
+                                                        np.array(composed.robot.target.joint_limits))))
+    given.experiment = composed.experiment
+    assert given.config_hash() == composed.config_hash()
+    assert given.science() == composed.science() and json.dumps(given.science())
+    assert given.validate().schedule.evaluation_times()[:2] == [0.0, 60.0]
+    assert type(given.seed) is int and type(given.robot.target.lengths[0]) is float
+    for bad, message in ((dict(explorer=ExplorerConfig(noise="0.1")), "explorer.noise='0.1' is not allowed: it must be a number"),
+                         (dict(seed=True), "seed=True is not allowed: it must be an integer"),
+                         (dict(transfer=TransferConfig(threshold="a")), "transfer.threshold='a' is not allowed: it must be a number or None"),
+                         (dict(robot={"name": "x", "sourc": {}}), "robot={'name': 'x', 'sourc': {}} is not allowed"),
+                         (dict(transfer=TransferConfig(method="pa", n_source=10**10)), "transfer.n_source=10000000000 is not allowed")):
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            Settings(**bad).validate()
+
+
 def test_science_holds_what_decides_a_curve_and_not_the_names_or_the_seed(settings_for):
     science = settings_for("seed=3", "label=mine", "transfer.source_data=uniform").science()
     assert science["transfer.source_data"] == "uniform" and science["explorer.k"] == 3

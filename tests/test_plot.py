@@ -157,6 +157,8 @@ def test_a_run_copied_into_two_folders_is_read_twice_plotted_once_and_named(fig3
     assert out.getvalue().startswith("kt-plot: read 2 results file(s)")
     text = (tmp_path / "out" / "report.md").read_text()
     rows = len(load_all([fig3_runs / "fig3b" / "scratch"]))
+    # One folder as a str or a Path, as a notebook passes it (a str was split into characters).
+    assert len(load_all(str(fig3_runs / "fig3b" / "scratch"))) == len(load_all(fig3_runs / "fig3b" / "scratch")) == rows
     assert f"Read 2 results file(s) with {rows} evaluation rows" in text
     assert f"note: {rows} evaluation row(s) appear in more than one results file" in text
 
@@ -753,3 +755,15 @@ def test_variants_are_found_beside_paper_runs_that_recorded_no_settings(tmp_path
     raw = load_all([tmp_path / "paper"])
     mixed = pd.concat([frame[frame["experiment"] == "fig3a"], raw[raw["experiment"] == "fig3b"]])
     assert len(report.claim_rows(report.prepare(mixed)[0])) == len(mixed)
+
+
+def test_save_figure_takes_a_folder_as_a_str(tmp_path):
+    """``save_figure(fig, "figures", "x")`` from a notebook failed on ``str / str``."""
+    import matplotlib.pyplot as plt
+
+    figure = plt.figure()
+    try:
+        paths = plot.save_figure(figure, str(tmp_path), "x")
+    finally:
+        plt.close(figure)
+    assert [p.name for p in paths] == [f"x.{fmt}" for fmt in plot.FORMATS] and all(p.stat().st_size for p in paths)
