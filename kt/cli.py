@@ -202,6 +202,22 @@ def _robot_file_problem(path: str, _mtime_ns: int) -> str | None:
     return missing_section(OmegaConf.to_container(OmegaConf.create(text)) or {}, path)
 
 
+def _warn_of_another_robots_schedule() -> None:
+    """``robot=three_link`` alone runs the default schedule, the two-link robots' (1000 s,
+    transfer at 180 s): warn when the chosen robot has a schedule of its own name that was not
+    chosen, and no schedule group was named on the command line."""
+    from kt.robots import config_options
+
+    if not HydraConfig.initialized():
+        return
+    runtime, overrides = HydraConfig.get().runtime, HydraConfig.get().overrides.task
+    robot, schedule = runtime.choices.get("robot"), runtime.choices.get("schedule")
+    if robot != schedule and robot in config_options("schedule") \
+            and not any(o.lstrip("+~").startswith("schedule=") for o in overrides):
+        log.warning("robot=%s runs schedule=%s (the default); its own is schedule=%s (name "
+                    "schedule=%s to keep this one without this warning)", robot, schedule, robot, schedule)
+
+
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     """Validate, run and write one job; return the results path (None if it was already done)."""
     from kt.experiment import run
@@ -218,6 +234,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if not _in_sweep():
             _discard_unused_run_dir(output_dir)
         _fail(problem)
+    _warn_of_another_robots_schedule()
     config_hash = settings.config_hash()
     results = output_dir / RESULTS_NAME
     suspect = None  # the bytes of a results.csv taken for this job's interrupted write

@@ -521,6 +521,22 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     assert (tmp_path / "good" / "run" / RESULTS_NAME).is_file()
 
 
+def test_a_robot_without_its_own_schedule_is_warned_of(tmp_path):
+    """robot=three_link alone ran the two-link schedule (transfer at 180 s, not 900 s), silently."""
+    cases = [(tmp_path / name, args) for name, args in (
+        ("alone", ("robot=three_link", *SMALL)),
+        ("named", ("robot=three_link", "schedule=two_link", *SMALL)),
+        ("own", ("robot=three_link", "schedule=three_link", *SMALL)))]
+    for cwd, _ in cases:
+        cwd.mkdir()
+    alone, named, own = run_driver(cases)
+    warning = ("robot=three_link runs schedule=two_link (the default); its own is schedule=three_link "
+               "(name schedule=two_link to keep this one without this warning)")
+    assert alone.returncode == named.returncode == own.returncode == 0
+    assert warning in alone.stdout + alone.stderr
+    assert "its own is schedule" not in named.stdout + named.stderr + own.stdout + own.stderr
+
+
 def test_a_broken_file_in_a_config_dir_is_one_sentence(tmp_path):
     """A YAML syntax error in one's own robot file was a yaml traceback of 40 lines, a misspelled
     key (``lenghts:``) Hydra's six-line dump."""
