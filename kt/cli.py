@@ -237,7 +237,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     _warn_of_another_robots_schedule()
     config_hash = settings.config_hash()
     results = output_dir / RESULTS_NAME
-    suspect = None  # the bytes of a results.csv taken for this job's interrupted write
+    suspect, damage = None, None  # a damaged results.csv's bytes, or those of one taken for this
+    # job's interrupted write; and what is wrong with the first
     if results.exists():
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
@@ -245,7 +246,9 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             log.info("already complete, skipped: %s", results)
             return None
         if damage is not None:
-            log.warning("%s; it holds this configuration's results, so running again", damage)
+            log.warning("%s; it holds this configuration's results, so running again (the old file "
+                        "is kept beside the new one)", damage)
+            suspect = results.read_bytes()
         elif recorded is None and _interrupted_write_of(settings, results):
             log.warning("%s has no readable results.json (an interrupted write); running again", results)
             suspect = results.read_bytes()
@@ -272,12 +275,12 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
               "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
     if suspect is not None and suspect != results_text(rows).encode():
-        # Not this job's interrupted write after all (a copied file with the same label, seed and
-        # length): keep it beside the new results instead of overwriting it.
+        # A damaged file (perhaps edited by hand), or not this job's interrupted write after all
+        # (a copied file with the same label, seed and length): kept beside the new results.
         kept = results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}")
         os.replace(results, kept)
-        log.warning("%s held other rows than this configuration gives, so it was not this job's "
-                    "interrupted write: kept as %s", results, kept.name)
+        log.warning("%s held other rows than this configuration gives%s: kept as %s", results,
+                    "" if damage is not None else ", so it was not this job's interrupted write", kept.name)
     _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),

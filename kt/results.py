@@ -119,7 +119,7 @@ def write_results(directory, rows, config_hash: str = "", meta: dict | None = No
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / RESULTS_NAME
     atomic_write_text(path, text)
-    record = {"config_hash": config_hash, "rows": len(rows), **(meta or {})}
+    record = {"config_hash": config_hash, "rows": len(rows), "sha256": _sha256(text.encode()), **(meta or {})}
     atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
     return path
 
@@ -189,10 +189,19 @@ def _recorded_settings(path: Path) -> str:
     return json.dumps(settings, sort_keys=True) if isinstance(settings, dict) else ""
 
 
+def _sha256(data: bytes) -> str:
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()
+
+
 def _check_whole(path: Path, n_rows: int) -> None:
     """A file cut short (a copy or a disk that stopped mid-write) parses as a shorter table, its
     last row padded with empty cells: refuse rows with fewer fields than the header, and a row
-    count other than the one ``results.json`` beside the file recorded when kt wrote it."""
+    count other than the one ``results.json`` beside the file recorded when kt wrote it. Its
+    checksum there catches the rest: a file cut inside its last field (``custom`` read ``cus``,
+    a made-up experiment) and hand edits that stay in range; where an older kt recorded none, a
+    file of kt's without its final newline is cut short."""
     with open(path, newline="") as handle:
         lengths = [len(row) for row in csv.reader(handle) if row]
     short = [i for i, length in enumerate(lengths[1:], start=2) if length != lengths[0]]
@@ -207,6 +216,13 @@ def _check_whole(path: Path, n_rows: int) -> None:
     if isinstance(expected, int) and expected != n_rows:
         raise ResultsError(f"{path}: holds {n_rows} rows but {META_NAME} beside it records "
                            f"{expected} (truncated or edited file)")
+    checksum = record.get("sha256") if isinstance(record, dict) else None
+    data = path.read_bytes()
+    if isinstance(checksum, str) and checksum != _sha256(data):
+        raise ResultsError(f"{path}: its bytes differ from the checksum {META_NAME} beside it "
+                           "recorded when kt-run wrote it (truncated or edited file)")
+    if isinstance(expected, int) and not data.endswith(b"\n"):
+        raise ResultsError(f"{path}: its last line has no end (truncated file)")
 
 
 def find_results(directories) -> list[Path]:

@@ -322,10 +322,16 @@ def test_a_cut_short_results_file_of_the_same_config_is_run_again(tmp_path, comp
     run_dir = tmp_path / "run"
     assert run_job(compose(*SMALL), run_dir) is not None
     whole = (run_dir / RESULTS_NAME).read_bytes()
-    for cut in (whole[:whole.rindex(b"\n", 0, len(whole) - 1) + 1], whole[:len(whole) - 20]):
-        (run_dir / RESULTS_NAME).write_bytes(cut)  # a row short; a row cut in the middle
+    # a row short; a row cut in the middle; cut inside its last field; a value edited by hand
+    edited = whole.replace(b"0.0,", b"0.5,", 1)
+    for cut in (whole[:whole.rindex(b"\n", 0, len(whole) - 1) + 1], whole[:len(whole) - 20], whole[:-4], edited):
+        assert cut != whole
+        (run_dir / RESULTS_NAME).write_bytes(cut)
         assert run_job(compose(*SMALL), run_dir) is not None, "taken for complete"
         assert (run_dir / RESULTS_NAME).read_bytes() == whole
+        kept = list(run_dir.glob(f"{RESULTS_NAME}.kept-*"))  # nothing lost: the damaged file beside
+        assert [p.read_bytes() for p in kept] == [cut]
+        kept[0].unlink()
     assert run_job(compose(*SMALL), run_dir) is None  # whole again: skipped
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import re
 import stat
@@ -369,8 +370,8 @@ def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
 def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     from kt.results import COLUMNS, ResultsError, read_results, write_results
 
-    rows = [{c: None for c in COLUMNS} | {"label": "scratch", "seed": 0, "time": float(t),
-                                          "reaching_rate": 0.5, "mean_error": 0.1} for t in range(3)]
+    rows = [{c: None for c in COLUMNS} | {"label": "scratch", "seed": 0, "time": float(t), "reaching_rate": 0.5,
+                                          "mean_error": 0.1, "experiment": "custom"} for t in range(3)]
     path = write_results(tmp_path, rows, config_hash="test")
     assert len(read_results(path)) == 3
     whole = path.read_text()
@@ -380,6 +381,22 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     path.write_text(whole[:len(whole) - 8])  # the last row cut in the middle
     with pytest.raises(ResultsError, match=r"line 4 has \d+ fields, the header \d+"):
         read_results(path)
+    # Cut inside the last field (experiment ``custom`` read ``cus``, a made-up preset), or edited
+    # by hand within range: the checksum results.json recorded tells.
+    assert whole.endswith(",custom\n")
+    for damaged in (whole[:-4], whole.replace("0.5,0.1", "0.9,0.1", 1)):
+        path.write_text(damaged)
+        with pytest.raises(ResultsError, match=r"its bytes differ from the checksum results.json beside it"):
+            read_results(path)
+    # An older kt's results.json has no checksum: a missing final newline still tells the cut.
+    record = json.loads((tmp_path / "results.json").read_text())
+    del record["sha256"]
+    (tmp_path / "results.json").write_text(json.dumps(record))
+    path.write_text(whole[:-4])
+    with pytest.raises(ResultsError, match=r"its last line has no end \(truncated file\)"):
+        read_results(path)
+    path.write_text(whole)
+    assert len(read_results(path)) == 3
 
 
 @pytest.mark.parametrize("column, value, allowed", [
