@@ -126,6 +126,28 @@ def _damage(results: Path) -> str | None:
     return None
 
 
+def _differences(settings, output_dir: Path, most: int = 3) -> str:
+    """`` (theirs: transfer.method='pa', ...; this job's: 'lpa', ...)``: the first keys whose
+    value differs between the results.json in ``output_dir`` and this job; "" if it tells none."""
+    import json
+
+    from kt.results import META_NAME
+
+    try:
+        record = json.loads((output_dir / META_NAME).read_text())
+        theirs = {**record["settings"], "seed": record["seed"], "label": record["label"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    ours = {**settings.science(), "seed": settings.seed, "label": settings.run_label}
+    keys = sorted((k for k in set(theirs) | set(ours) if theirs.get(k, "unset") != ours.get(k, "unset")),
+                  key=lambda k: (k not in theirs or k not in ours, k == "label", k))  # changes first
+    if not keys:
+        return ""
+    shown = keys[:most] + (["..."] if len(keys) > most else [])
+    return (" (theirs: " + ", ".join(k if k == "..." else f"{k}={theirs.get(k, 'unset')!r}" for k in shown)
+            + "; this job's: " + ", ".join(k if k == "..." else repr(ours.get(k, "unset")) for k in shown) + ")")
+
+
 def _file_state(path: Path):
     """(size, mtime) of a file, None if absent: tells whether someone wrote it meanwhile."""
     try:
@@ -257,8 +279,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                   "results.json); refusing to overwrite it (choose another hydra.run.dir / "
                   "hydra.sweep.dir, or move it)", error=OutputExists)
         else:
-            _fail(f"{results} already holds results of a different configuration; refusing to "
-                  "overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
+            _fail(f"{results} already holds results of a different configuration{_differences(settings, output_dir)}; "
+                  "refusing to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
                   error=OutputExists)
     state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)

@@ -168,8 +168,9 @@ def test_job_dir_with_results_of_another_config_is_refused(tmp_path, reference):
     before = (job_dir(sweep, 1) / "results.csv").read_bytes(), stamps(sweep, [1])
     done = kt(tmp_path, sweep, "seed=1,2", check=False)
     assert done.returncode != 0
-    assert re.search(r"seed=1/results\.csv already holds results of a different configuration; "
-                     r"refusing to overwrite them", done.output), done.output[-3000:]
+    # ... and says what differs (it said only "a different configuration")
+    assert re.search(r"seed=1/results\.csv already holds results of a different configuration "
+                     r"\(theirs: seed=0; this job's: 1\); refusing to overwrite them", done.output), done.output[-3000:]
     assert "Traceback" not in done.output, done.output[-3000:]
     assert ((job_dir(sweep, 1) / "results.csv").read_bytes(), stamps(sweep, [1])) == before
     # the refusal fails that job only: the rest of the sweep still ran
