@@ -21,7 +21,9 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.errors import CompactHydraException
 from omegaconf import DictConfig
 
+from kt import __version__
 from kt.config import ConfigError, register_schemas, settings_from_config
+from kt.numba_cache import sources_digest
 from kt.results import RESULTS_NAME, atomic_write_text, completed_config_hash, results_text, write_results
 from kt.sweep import JOB_SKIPPED
 
@@ -148,6 +150,22 @@ def _differences(settings, output_dir: Path, most: int = 3) -> str:
             + "; this job's: " + ", ".join(k if k == "..." else repr(ours.get(k, "unset")) for k in shown) + ")")
 
 
+def _other_code(output_dir: Path) -> str:
+    """`` (written by other kt code: ...)`` when results.json records kt sources other than these;
+    "" when they are these, or not recorded (an older kt)."""
+    import json
+
+    from kt.results import META_NAME
+
+    try:
+        theirs = json.loads((output_dir / META_NAME).read_text())["kt"]["sources"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    ours = sources_digest()[:16]
+    return "" if theirs == ours else (f" (written by other kt code, sources {theirs}, this kt's {ours}: "
+                                      "a new hydra.sweep.dir runs it with this code)")
+
+
 def _file_state(path: Path):
     """(size, mtime) of a file, None if absent: tells whether someone wrote it meanwhile."""
     try:
@@ -265,7 +283,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
         if recorded == config_hash and damage is None:
-            log.info("already complete, skipped: %s", results)
+            log.info("already complete, skipped: %s%s", results, _other_code(output_dir))
             return None
         if damage is not None:
             log.warning("%s; it holds this configuration's results, so running again (the old file "
@@ -306,6 +324,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),
+                        "kt": {"version": __version__, "sources": sources_digest()[:16]},
                         "settings": settings.science()})
     last = rows[-1]
     log.info("%s seed %d: reaching rate %.3f at %g s (%.1f s wall) -> %s", settings.run_label,

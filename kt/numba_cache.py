@@ -19,6 +19,7 @@ Two gaps, both in numba's cache as of 0.68:
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -98,7 +99,14 @@ def lock_index() -> bool:
     return True
 
 
+@functools.lru_cache(maxsize=1)
+def sources_digest() -> str:
+    """sha256 of every kt source file: which code compiled the kernels (and, in results.json,
+    which code wrote the results)."""
+    return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(HERE.glob("*.py")))).hexdigest()
+
+
 def prepare() -> None:
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(HERE.glob("*.py")))).hexdigest()
+    digest = sources_digest()
     for folder in cache_dirs():
         drop_stale(folder, digest)

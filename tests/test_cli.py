@@ -335,6 +335,35 @@ def test_a_cut_short_results_file_of_the_same_config_is_run_again(tmp_path, comp
     assert run_job(compose(*SMALL), run_dir) is None  # whole again: skipped
 
 
+def test_results_record_the_kt_code_that_wrote_them_and_a_skip_names_other_code(tmp_path, compose, caplog):
+    """After a git pull that changes kt, a rerun skipped every job as complete, silently."""
+    import json
+    import logging
+
+    from kt.numba_cache import sources_digest
+
+    run_dir = tmp_path / "run"
+    assert run_job_of(compose, run_dir) is not None
+    record = json.loads((run_dir / "results.json").read_text())
+    assert record["kt"]["sources"] == sources_digest()[:16] and record["kt"]["version"]
+    with caplog.at_level(logging.INFO, logger="kt"):
+        assert run_job_of(compose, run_dir) is None
+    assert "already complete, skipped" in caplog.text and "other kt code" not in caplog.text
+    record["kt"]["sources"] = "0" * 16
+    (run_dir / "results.json").write_text(json.dumps(record))
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="kt"):
+        assert run_job_of(compose, run_dir) is None  # still skipped: the config is the same
+    assert (f"(written by other kt code, sources {'0' * 16}, this kt's {sources_digest()[:16]}: a new "
+            "hydra.sweep.dir runs it with this code)") in caplog.text
+
+
+def run_job_of(compose, run_dir):
+    from kt.cli import run_job
+
+    return run_job(compose(*SMALL), run_dir)
+
+
 def test_results_of_unknown_origin_are_never_overwritten(reruns):
     _, _, run_dirs, results = reruns
     kept = [p for p in run_dirs["orphan"].rglob("*") if p.is_file() and p.read_bytes() == FOREIGN]
