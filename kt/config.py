@@ -411,8 +411,9 @@ class Settings:
         t, e = self.transfer, self.explorer
         groups = []
         with_ = "{options} {verb} no effect with "  # the sentence of most groups begins so
-        if t.method == "none":  # every transfer option (science() leaves them all out)
-            groups.append(([f"transfer.{f.name}" for f in fields(TransferConfig) if f.name != "method"],
+        if t.method == "none":  # every transfer option and the time (science() leaves them out)
+            groups.append(([f"transfer.{f.name}" for f in fields(TransferConfig) if f.name != "method"]
+                           + ["schedule.transfer_at"],
                            "transfer=none transfers nothing, so {options} {verb} no effect"))
         else:
             if t.method != "lpa":
@@ -444,7 +445,8 @@ class Settings:
         and for motor babbling that fills the whole run. kt-run logs them as warnings."""
         defaults = _packaged_values()
         current = {**{f"transfer.{k}": v for k, v in asdict(self.transfer).items()},
-                   **{f"explorer.{k}": v for k, v in asdict(self.explorer).items()}}
+                   **{f"explorer.{k}": v for k, v in asdict(self.explorer).items()},
+                   "schedule.transfer_at": self.schedule.transfer_at}
         said = []
         for keys, sentence in self._no_effect():
             changed = [f"{key}={current[key]!r}" for key in keys if current[key] not in defaults[key]]
@@ -534,16 +536,21 @@ def register_schemas() -> None:
 
 @functools.lru_cache(maxsize=None)
 def _packaged_values() -> dict:
-    """``{dotted key: values}`` of the transfer and explorer options: the schema's default and
-    every value a packaged transfer or explorer config, or a preset's top level, gives. A value
+    """``{dotted key: values}`` of the transfer and explorer options and the transfer time: the
+    schema's default and every value a packaged transfer, explorer or schedule config, or a
+    preset's top level, gives. A value
     among them is not the user's doing (a preset's scratch job holds lpa.yaml's source_data)."""
     from importlib.resources import files
 
     from omegaconf import OmegaConf
 
     values = {**{f"transfer.{k}": [v] for k, v in asdict(TransferConfig()).items()},
-              **{f"explorer.{k}": [v] for k, v in asdict(ExplorerConfig()).items()}}
+              **{f"explorer.{k}": [v] for k, v in asdict(ExplorerConfig()).items()},
+              "schedule.transfer_at": [ScheduleConfig().transfer_at]}
     conf = files("kt.conf")
+    for path in conf.joinpath("schedule").iterdir():  # each robot's own transfer time
+        if path.name.endswith(".yaml"):
+            values["schedule.transfer_at"].append(OmegaConf.load(str(path)).get("transfer_at"))
     for group in ("transfer", "explorer", "experiment"):
         for path in conf.joinpath(group).iterdir():
             if not path.name.endswith(".yaml"):

@@ -14,6 +14,7 @@ from kt.experiment import run
 from kt.results import COLUMNS, NUMERIC_COLUMNS, write_results
 
 SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
+SCRATCH = ("schedule.duration=60", "schedule.eval_every=30", "transfer=none")  # a transfer time: warned of
 
 
 def quiet_run(settings):
@@ -55,7 +56,7 @@ def test_rows_follow_the_interface_schedule(lpa_rows):
 
 
 def test_scratch_rows_have_no_transfer_columns(settings_for):
-    rows = run(settings_for(*SMALL, "transfer=none"))
+    rows = run(settings_for(*SCRATCH))
     assert all(r["label"] == "scratch" and r["transfer"] == "none" for r in rows)
     assert all(r["transfer_at"] is None and r["threshold"] is None for r in rows)
     assert all(r["n_transferred"] == 0 and r["transfer_accuracy"] is None for r in rows)
@@ -91,7 +92,7 @@ def test_a_threshold_that_keeps_no_point_completes_like_scratch(settings_for):
     assert rows[1]["transfer_accuracy"] is not None  # measured before the filter
     assert rows[1]["label"] == "lpa@30 thr=1e-09" and rows[1]["threshold"] == 1e-9
     assert_no_nan(rows)
-    scratch = run(settings_for(*SMALL, "transfer=none"))
+    scratch = run(settings_for(*SCRATCH))
     assert [r["reaching_rate"] for r in rows] == [r["reaching_rate"] for r in scratch]
 
 
@@ -163,11 +164,11 @@ def test_a_five_link_arm_runs(settings_for):
 def test_arms_of_ones_own_under_a_packaged_robots_name_are_named_in_a_warning(settings_for, caplog):
     """kt-plot pools runs by (experiment, robot, label): other arms must not pass as two_link."""
     with caplog.at_level("WARNING", logger="kt"):
-        run(settings_for(*SMALL, "transfer=none", "robot=three_link", "schedule=three_link"))
-        run(settings_for(*SMALL, "transfer=none", "robot.name=my_arm", "robot.target.lengths=[0.6,0.4]"))
+        run(settings_for(*SCRATCH, "robot=three_link", "schedule=three_link"))
+        run(settings_for(*SCRATCH, "robot.name=my_arm", "robot.target.lengths=[0.6,0.4]"))
         assert not caplog.records
-        run(settings_for(*SMALL, "transfer=none", "robot.target.lengths=[0.6,0.4]"))
-        run(settings_for(*SMALL, "transfer=none", "robot.source.joint_limits=[[-1,0],[0.4,2.9]]",
+        run(settings_for(*SCRATCH, "robot.target.lengths=[0.6,0.4]"))
+        run(settings_for(*SCRATCH, "robot.source.joint_limits=[[-1,0],[0.4,2.9]]",
                          "robot.target.joint_limits=[[-1,0],[0.4,2.9]]"))
     said = [r.getMessage() for r in caplog.records]
     plot = ("(beside that pair's runs kt-plot names their curves by the lengths or limits that "
@@ -455,7 +456,7 @@ def test_the_first_evaluation_executes_the_home_posture(settings_for):
     """At t = 0 the model is empty: every test point gets the centre of the joint ranges."""
     from kt.evaluate import evaluation_points
 
-    settings = settings_for(*SMALL, "transfer=none")
+    settings = settings_for(*SCRATCH)
     first = run(settings)[0]
     arm = settings.robot.pair().target
     points = evaluation_points(arm, settings.evaluation.spacing)
@@ -527,17 +528,20 @@ def test_the_remedies_for_inaccurate_transferred_data_act(settings_for):
 
 def test_a_transfer_option_in_a_run_without_transfer_is_named_in_a_warning(settings_for, caplog):
     with caplog.at_level("WARNING", logger="kt"):
-        run(settings_for(*SMALL, "transfer=none", "transfer.threshold=0.005", "transfer.weight=0.5"))
-        run(settings_for(*SMALL, "transfer=none"))
+        run(settings_for(*SCRATCH, "transfer.threshold=0.005", "transfer.weight=0.5"))
+        run(settings_for(*SCRATCH))
         # Every transfer option, the density filter too (a sweep over transfer=none,lpa with it).
-        run(settings_for(*SMALL, "transfer=none", "transfer.filter=density", "transfer.c_min=0.01"))
-        run(settings_for(*SMALL, "transfer=none", "transfer.source_data=babbling"))
+        run(settings_for(*SCRATCH, "transfer.filter=density", "transfer.c_min=0.01"))
+        run(settings_for(*SCRATCH, "transfer.source_data=babbling"))
+        # A sweep over transfer=none,pa and transfer times runs the same scratch job once per time.
+        run(settings_for(*SCRATCH, "schedule.transfer_at=30"))
     said = [r.getMessage() for r in caplog.records if "no effect" in r.getMessage()]
     assert said == ["transfer=none transfers nothing, so transfer.threshold=0.005, "
                     "transfer.weight=0.5 have no effect",
                     "transfer=none transfers nothing, so transfer.c_min=0.01, "
                     "transfer.filter='density' have no effect",
-                    "transfer=none transfers nothing, so transfer.source_data='babbling' has no effect"]
+                    "transfer=none transfers nothing, so transfer.source_data='babbling' has no effect",
+                    "transfer=none transfers nothing, so schedule.transfer_at=30.0 has no effect"]
 
 
 def test_options_that_do_nothing_in_a_run_are_named_in_warnings(settings_for, caplog):
@@ -563,9 +567,9 @@ def test_options_that_do_nothing_in_a_run_are_named_in_warnings(settings_for, ca
 def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(settings_for, caplog):
     """Legal but odd values run, and the log says what they do to the numbers."""
     with caplog.at_level("WARNING", logger="kt"):
-        run(settings_for(*SMALL, "transfer=none"))
+        run(settings_for(*SCRATCH))
         assert not caplog.records
-        run(settings_for(*SMALL, "transfer=none", "evaluation.spacing=10", "explorer.noise=3"))
+        run(settings_for(*SCRATCH, "evaluation.spacing=10", "explorer.noise=3"))
     said = [r.getMessage() for r in caplog.records]
     assert len(said) == 2, said
     coarse = said[0]
@@ -580,11 +584,11 @@ def test_a_tolerance_wider_than_the_arm_and_narrower_source_limits_are_named_in_
     """A 3 mm arm with the 1 cm tolerance reached every test point with an empty model; source
     limits that do not hold the target's make impossible replays (q_s = q_t), silently."""
     with caplog.at_level("WARNING", logger="kt"):
-        run(settings_for(*SMALL, "transfer=none"))
-        run(settings_for(*SMALL, "transfer=none", "robot.name=tiny", "robot.source.lengths=[0.001,0.001]",
+        run(settings_for(*SCRATCH))
+        run(settings_for(*SCRATCH, "robot.name=tiny", "robot.source.lengths=[0.001,0.001]",
                          "robot.target.lengths=[0.002,0.001]"))
         run(settings_for(*SMALL, "robot.name=narrow", "robot.source.joint_limits=[[-0.5,0],[0.4,1.0]]"))
-        run(settings_for(*SMALL, "transfer=none", "robot.name=narrow",
+        run(settings_for(*SCRATCH, "robot.name=narrow",
                          "robot.source.joint_limits=[[-0.5,0],[0.4,1.0]]"))  # nothing is replayed
     said = [r.getMessage() for r in caplog.records if r.getMessage().startswith(("evaluation.tolerance",
                                                                                    "robot.source"))]
@@ -602,12 +606,12 @@ def test_limits_in_degrees_and_goal_cells_larger_than_the_arm_are_named_in_warni
     """Both ran without a word: degrees as radians gave a reaching rate of 0, a 5 m goal cell a
     region far outside the workspace."""
     with caplog.at_level("WARNING", logger="kt"):
-        run(settings_for(*SMALL, "transfer=none", "explorer.goal_region=workspace"))
+        run(settings_for(*SCRATCH, "explorer.goal_region=workspace"))
         assert not caplog.records
-        run(settings_for(*SMALL, "transfer=none", "robot.name=deg",
+        run(settings_for(*SCRATCH, "robot.name=deg",
                          "robot.target.joint_limits=[[-90,0],[23,166]]",
                          "robot.source.joint_limits=[[-1.5,0],[0.4,166]]"))
-        run(settings_for(*SMALL, "transfer=none", "explorer.goal_region=workspace", "explorer.goal_cell=5"))
+        run(settings_for(*SCRATCH, "explorer.goal_region=workspace", "explorer.goal_cell=5"))
     said = [r.getMessage() for r in caplog.records]
     assert said == [
         "robot.source.joint_limits[1]=[0.4, 166], robot.target.joint_limits[0]=[-90, 0], "
@@ -632,7 +636,7 @@ def test_run_in_python_checks_its_settings_as_kt_run_does():
 def test_a_spacing_finer_than_the_joint_grid_is_named_in_a_warning(settings_for, caplog):
     """Below the grid's own resolution the test points stop being one per cell."""
     with caplog.at_level("WARNING", logger="kt"):
-        run(settings_for(*SMALL, "transfer=none", "evaluation.spacing=0.0005"))
+        run(settings_for(*SCRATCH, "evaluation.spacing=0.0005"))
     said = [r.getMessage() for r in caplog.records]
     assert len(said) == 1 and said[0].startswith("evaluation.spacing=0.0005 m is finer than the joint "
                                                  "grid the test points come from (160000 positions)")
@@ -753,9 +757,9 @@ def test_a_fit_that_raises_is_one_sentence_naming_the_class(settings_for):
 def test_a_scratch_job_of_a_map_parameter_sweep_runs(settings_for):
     """transfer=none,mine with a map parameter swept: the scratch jobs failed ('map_params ...
     map_class is not set'); under transfer=none every transfer option is ignored, with a warning."""
-    settings = settings_for(*SMALL, "transfer=none", "+transfer.map_params.k=3")
+    settings = settings_for(*SCRATCH, "+transfer.map_params.k=3")
     assert settings.run_label == "scratch" and "transfer.map_params" in " ".join(settings.ineffective_options())
-    assert settings.science() == settings_for(*SMALL, "transfer=none").science()
+    assert settings.science() == settings_for(*SCRATCH).science()
 
 
 def test_the_density_filter_takes_a_map_class_with_log_density(settings_for):
