@@ -327,7 +327,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                         "kt": {"version": __version__, "sources": sources_digest()[:16]},
                         "settings": settings.science()})
     last = rows[-1]
-    log.info("%s seed %d: reaching rate %.3f at %g s (%.1f s wall) -> %s", settings.run_label,
+    log.info("%s seed %d: reaching rate %.3f at %g s (%.3g s wall) -> %s", settings.run_label,
              settings.seed, last["reaching_rate"], last["time"], seconds, results)
     return results
 

@@ -132,7 +132,8 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         labels = sorted(set(twice["experiment"] + " / " + twice["label"]))
         notes.append(
             f"{int(repeated.sum())} evaluation row(s) appear in more than one results file "
-            f"({', '.join(labels)}); kept the rows of the last file in path order"
+            f"({', '.join(labels)}); kept the rows of the file whose path sorts last, whatever the "
+            "order kt-plot was given the folders in"
         )
         # The same run found twice gives equal rows; unequal ones are different runs (another
         # config under the same label, or other code): name the files, the report mixes them.
