@@ -144,7 +144,8 @@ def _differences(settings, output_dir: Path, most: int = 3) -> str:
     keys = sorted((k for k in set(theirs) | set(ours) if theirs.get(k, "unset") != ours.get(k, "unset")),
                   key=lambda k: (k not in theirs or k not in ours, k == "label", k))  # changes first
     if not keys:
-        return ""
+        return (" (what decides the curve is the same: they differ in an option without effect here, "
+                "one a warning names, or in the preset or condition name)")
     shown = keys[:most] + (["..."] if len(keys) > most else [])
     return (" (theirs: " + ", ".join(k if k == "..." else f"{k}={theirs.get(k, 'unset')!r}" for k in shown)
             + "; this job's: " + ", ".join(k if k == "..." else repr(ours.get(k, "unset")) for k in shown) + ")")
@@ -245,15 +246,15 @@ def _robot_file_problem(path: str, _mtime_ns: int) -> str | None:
 def _warn_of_another_robots_schedule() -> None:
     """``robot=three_link`` alone runs the default schedule, the two-link robots' (1000 s,
     transfer at 180 s): warn when the chosen robot has a schedule of its own name that was not
-    chosen, and no schedule group was named on the command line."""
+    chosen, and neither a preset nor the command line (``schedule=``, ``schedule.*``) chose one."""
     from kt.robots import config_options
 
     if not HydraConfig.initialized():
         return
     runtime, overrides = HydraConfig.get().runtime, HydraConfig.get().overrides.task
     robot, schedule = runtime.choices.get("robot"), runtime.choices.get("schedule")
-    if robot != schedule and robot in config_options("schedule") \
-            and not any(o.lstrip("+~").startswith("schedule=") for o in overrides):
+    if robot != schedule and robot in config_options("schedule") and runtime.choices.get("experiment") is None \
+            and not any(o.lstrip("+~").startswith(("schedule=", "schedule.")) for o in overrides):
         log.warning("robot=%s runs schedule=%s (the default); its own is schedule=%s (name "
                     "schedule=%s to keep this one without this warning)", robot, schedule, robot, schedule)
 
@@ -287,7 +288,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             return None
         if damage is not None:
             log.warning("%s; it holds this configuration's results, so running again (the old file "
-                        "is kept beside the new one)", damage)
+                        "is kept beside the new one if its rows differ)", damage)
             suspect = results.read_bytes()
         elif recorded is None and _interrupted_write_of(settings, results):
             log.warning("%s has no readable results.json (an interrupted write); running again", results)
@@ -327,7 +328,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                         "kt": {"version": __version__, "sources": sources_digest()[:16]},
                         "settings": settings.science()})
     last = rows[-1]
-    log.info("%s seed %d: reaching rate %.3f at %g s (%.3g s wall) -> %s", settings.run_label,
+    log.info("%s seed %d: reaching rate %.3f at %g s (%.2f s wall) -> %s", settings.run_label,
              settings.seed, last["reaching_rate"], last["time"], seconds, results)
     return results
 
@@ -445,41 +446,92 @@ def _config_dirs(args: list[str]) -> tuple[list[Path], list[str]]:
 
 
 def _check_config_files(args: list[str]) -> str | None:
-    """One sentence for the first YAML file of a ``--config-dir`` folder (its top level and kt's
-    group folders) that is not valid YAML, or, in a group file, has a key the schema does not
-    have (``lenghts:``). Hydra prints a yaml traceback for the first and a six-line dump for the
-    second. Every file is read, chosen or not: Hydra reads any of them a preset names."""
+    """One sentence for the first YAML file of a ``--config-dir`` folder that this command reads
+    (``_chosen_files``) and that is not valid YAML, or, chosen as a group's option, has a key the
+    schema does not have (``lenghts:``). Hydra prints a yaml traceback for the first and a
+    six-line dump for the second. Files the command does not choose are not read."""
     import yaml
     from omegaconf import OmegaConf
 
     from kt.config import Settings
 
     schema = None
+    hint = "mend it or move it out of the config dir"
     for folder in _config_dirs(args)[0]:
-        groups = [g for g in CONFIG_GROUPS if (folder / g).is_dir()]
-        paths = [*sorted(folder.glob("*.yaml")), *(p for g in groups for p in sorted((folder / g).glob("*.yaml")))]
-        for path in paths:
-            try:
-                content = yaml.safe_load(path.read_text())
-            except yaml.YAMLError as error:
+        for path, group, content, error in _chosen_files(folder, args):
+            if isinstance(error, yaml.YAMLError):
                 mark = getattr(error, "problem_mark", None)
                 where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
                 problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-                return f"{path} is not valid YAML{where}: {problem}; mend it or move it out of the config dir"
-            except (OSError, UnicodeDecodeError) as error:
-                return f"{path} cannot be read ({error}); mend it or move it out of the config dir"
-            group = path.parent.name if path.parent != folder else None
+                return f"{path} is not valid YAML{where}: {problem}; {hint}"
+            if error is not None:
+                return f"{path} cannot be read ({error}); {hint}"
             if content is not None and not isinstance(content, dict):
-                return f"{path} is not a mapping of keys to values (it holds a {type(content).__name__})"
+                return f"{path} is not a mapping of keys to values (it holds a {type(content).__name__}); {hint}"
             if group in (None, "experiment") or not content or "defaults" in content \
                     or "@package" in path.read_text():
-                continue  # a preset or a file composed from others: Hydra places its keys
+                continue  # a preset, an included piece, a file composed from others: Hydra places its keys
             schema = OmegaConf.structured(Settings) if schema is None else schema
             for key in _dotted_keys(content):
                 unknown = _unknown_key(schema, f"{group}.{key}")
                 if unknown:
                     return f"{path}: {unknown}"
     return None
+
+
+def _chosen_files(folder: Path, args: list[str]):
+    """(path, group, content, error) of each file in a config folder that this command reads: the
+    group options the command line names (sweeps too) or the packaged defaults choose, a top-level
+    config.yaml, and the files their defaults lists name, which come with group None (included
+    pieces, placed by Hydra)."""
+    import yaml
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from importlib.resources import files
+
+    chosen = {}
+    for entry in yaml.safe_load((files("kt.conf") / "config.yaml").read_text())["defaults"]:
+        if isinstance(entry, dict):
+            chosen.update({g: [v] for g, v in entry.items() if g in CONFIG_GROUPS and v})
+    try:
+        overrides = OverridesParser.create().parse_overrides(
+            [a for a in _config_dirs(args)[1] if "=" in a and not a.startswith("-")])
+    except Exception:
+        overrides = []  # Hydra explains a syntax error
+    for override in overrides:
+        if override.key_or_group in CONFIG_GROUPS and override.type.name == "CHANGE" and override.package is None:
+            if override.is_choice_sweep():
+                chosen[override.key_or_group] = [str(v) for v in override.sweep_iterator()]
+            elif not override.is_sweep_override() and override.value() is not None:
+                chosen[override.key_or_group] = [str(override.value())]
+    todo = [(folder / "config.yaml", None, False)]
+    todo += [(folder / g / f"{o}.yaml", g, True) for g, options in chosen.items() for o in options]
+    seen = set()
+    while todo:
+        path, group, direct = todo.pop(0)
+        if path in seen or not path.is_file():
+            continue
+        seen.add(path)
+        try:
+            content, error = yaml.safe_load(path.read_text()), None
+        except (yaml.YAMLError, OSError, UnicodeDecodeError) as failure:
+            content, error = None, failure
+        yield path, group if direct else None, content, error
+        for g, option in _defaults_entries(content, path.parent.name if path.parent != folder else None):
+            todo.append((folder / g / f"{option}.yaml", g, False))
+
+
+def _defaults_entries(content, group):
+    """(group, option) of each entry of a config file's defaults list: ``name`` and ``name@pkg``
+    in its own group, ``{override /robot: name}``, ``{/robot: name}``, ``{robot@pkg: name}``."""
+    entries = content.get("defaults") if isinstance(content, dict) else None
+    for entry in entries if isinstance(entries, list) else ():
+        if isinstance(entry, str) and entry != "_self_" and group:
+            yield group, entry.split("@")[0]
+        elif isinstance(entry, dict):
+            for key, value in entry.items():
+                name = str(key).split()[-1].lstrip("/").split("@")[0]
+                if isinstance(value, str) and name in CONFIG_GROUPS:
+                    yield name, value
 
 
 def _dotted_keys(mapping: dict, prefix: str = ""):

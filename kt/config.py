@@ -66,9 +66,13 @@ def _normalise(node: Any, key: str = "") -> None:
     import numbers
     import typing
 
+    from omegaconf import Container, OmegaConf
+
     hints = typing.get_type_hints(type(node))
     for f in dataclasses.fields(node):
         name, kind, value = f"{key}{f.name}", hints[f.name], getattr(node, f.name)
+        if isinstance(value, Container):  # a piece of a composed config (Settings(robot=cfg.robot))
+            value = OmegaConf.to_container(value, resolve=True)
         optional = typing.get_origin(kind) is typing.Union and type(None) in typing.get_args(kind)
         if optional:
             kind = next(a for a in typing.get_args(kind) if a is not type(None))
@@ -87,7 +91,10 @@ def _normalise(node: Any, key: str = "") -> None:
             _check(real, name, value, f"it must be a{'n integer' if kind is int else ' number'}"
                    + (" or None" if optional else ""))
             if kind is float:
-                value = float(value)
+                try:
+                    value = float(value)
+                except OverflowError:  # an int beyond any float (10**400)
+                    _check(False, name, value, "it must be a finite number")
             elif isinstance(value, numbers.Integral):
                 value = int(value)  # a float stays, for the range check to name
         elif typing.get_origin(kind) is list and hasattr(value, "tolist"):

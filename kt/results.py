@@ -217,7 +217,7 @@ def _check_whole(path: Path, n_rows: int) -> None:
         raise ResultsError(f"{path}: holds {n_rows} rows but {META_NAME} beside it records "
                            f"{expected} (truncated or edited file)")
     checksum = record.get("sha256") if isinstance(record, dict) else None
-    data = path.read_bytes()
+    data = path.read_bytes().replace(b"\r\n", b"\n")  # kt writes \n; a copy may have made \r\n
     if isinstance(checksum, str) and checksum != _sha256(data):
         raise ResultsError(f"{path}: its bytes differ from the checksum {META_NAME} beside it "
                            "recorded when kt-run wrote it (truncated or edited file)")

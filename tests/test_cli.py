@@ -559,17 +559,18 @@ def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
 def test_a_robot_without_its_own_schedule_is_warned_of(tmp_path):
     """robot=three_link alone ran the two-link schedule (transfer at 180 s, not 900 s), silently."""
     cases = [(tmp_path / name, args) for name, args in (
-        ("alone", ("robot=three_link", *SMALL)),
+        ("alone", ("robot=three_link", "transfer=none")),
         ("named", ("robot=three_link", "schedule=two_link", *SMALL)),
-        ("own", ("robot=three_link", "schedule=three_link", *SMALL)))]
+        ("own", ("robot=three_link", "schedule=three_link", *SMALL)),
+        ("keys", ("robot=three_link", *SMALL)))]  # schedule.* set by hand: a choice too
     for cwd, _ in cases:
         cwd.mkdir()
-    alone, named, own = run_driver(cases)
+    alone, *chosen = run_driver(cases)
     warning = ("robot=three_link runs schedule=two_link (the default); its own is schedule=three_link "
                "(name schedule=two_link to keep this one without this warning)")
-    assert alone.returncode == named.returncode == own.returncode == 0
+    assert alone.returncode == 0 and all(r.returncode == 0 for r in chosen)
     assert warning in alone.stdout + alone.stderr
-    assert "its own is schedule" not in named.stdout + named.stderr + own.stdout + own.stderr
+    assert not any("its own is schedule" in r.stdout + r.stderr for r in chosen)
 
 
 def test_a_broken_file_in_a_config_dir_is_one_sentence(tmp_path):
@@ -590,9 +591,30 @@ def test_a_broken_file_in_a_config_dir_is_one_sentence(tmp_path):
     assert output_lines(key) == [f"kt-run: error: {path['key']}: robot.target.lenghts is not a config key: "
                                  "robot.target has lengths, joint_limits"]
     assert output_lines(listed) == [f"kt-run: error: {path['list']} is not a mapping of keys to values (it "
-                                    "holds a list)"]
+                                    "holds a list); mend it or move it out of the config dir"]
     for name, result in zip(path, (syntax, key, listed)):
         assert result.returncode == 2 and not (tmp_path / name / "run").exists()
+
+
+def test_a_config_dir_check_reads_only_the_files_the_command_chooses(tmp_path):
+    """The check above first read every file: a piece included at another package (its keys are
+    the arm's, not the robot's), an editor's lock file, a draft never chosen blocked every run."""
+    robots = tmp_path / "conf" / "robot"
+    robots.mkdir(parents=True)
+    (robots / "arm_long.yaml").write_text("lengths: [0.8, 0.5]\njoint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n")
+    (robots / "mine.yaml").write_text("defaults:\n  - arm_long@target\n  - _self_\nname: mine\n"
+                                      "source:\n  lengths: [0.5, 0.5]\n  joint_limits: [[-1.5, 0.0], [0.4, 2.9]]\n")
+    (robots / "draft.yaml").write_text("name: draft\nsource: [0.5,\n")
+    (robots / ".#mine.yaml").symlink_to("user@host.1:1")
+    (tmp_path / "run").mkdir()
+    folder = str(tmp_path / "conf")
+    done, draft = run_driver([(tmp_path / "run", ("--config-dir", folder, "robot=mine", *SMALL)),
+                              (tmp_path, ("--config-dir", folder, "robot=draft", *SMALL))])
+    assert done.returncode == 0, done.stdout + done.stderr
+    settings = json.loads((tmp_path / "run" / "run" / "results.json").read_text())["settings"]
+    assert settings["robot.target.lengths"] == [0.8, 0.5]  # the piece was composed in
+    assert draft.returncode == 2 and output_lines(draft)[0].startswith(
+        f"kt-run: error: {robots / 'draft.yaml'} is not valid YAML")
 
 
 def test_a_transfer_map_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):

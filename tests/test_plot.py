@@ -388,6 +388,8 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
         path.write_text(damaged)
         with pytest.raises(ResultsError, match=r"its bytes differ from the checksum results.json beside it"):
             read_results(path)
+    path.write_bytes(whole.replace("\n", "\r\n").encode())  # a copy through Windows: the same rows
+    assert len(read_results(path)) == 3
     # An older kt's results.json has no checksum: a missing final newline still tells the cut.
     record = json.loads((tmp_path / "results.json").read_text())
     del record["sha256"]

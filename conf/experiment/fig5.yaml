@@ -1,6 +1,6 @@
 # @package _global_
 # Paper Fig. 5: three-link robots, LPA transfer at 900 s keeping only points whose error against
-# the ground truth is below a threshold (none, 0.001 ... 0.05 m), and scratch; 10 seeds, 5000 s.
+# the ground truth is at most a threshold (none, 0.001 ... 0.05 m), and scratch; 10 seeds, 5000 s.
 defaults:
   - override /robot: three_link
   - override /schedule: three_link

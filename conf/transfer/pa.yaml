@@ -1,7 +1,7 @@
 # Procrustes Analysis (Bocsi et al. 2013): one global affine map of z = [q; x].
 method: pa
 # Metres; keep only transferred points whose error against the target's true kinematics is
-# below it (the paper's ground-truth analysis, Fig. 5). null keeps all.
+# at most it (the paper's ground-truth analysis, Fig. 5). null keeps all.
 threshold: null
 # Source samples to transfer; null = as many as a scratch run of this schedule collects
 # (duration x rate): the experienced robot has explored as long as the new one will, so a
