@@ -24,7 +24,8 @@ from omegaconf import DictConfig
 from kt import __version__
 from kt.config import ConfigError, register_schemas, settings_from_config
 from kt.numba_cache import sources_digest
-from kt.results import RESULTS_NAME, atomic_write_text, completed_config_hash, results_text, write_results
+from kt.results import (RESULTS_NAME, atomic_write_text, completed_config_hash, read_record, results_text,
+                        write_results)
 from kt.sweep import JOB_SKIPPED
 
 log = logging.getLogger("kt")
@@ -131,14 +132,10 @@ def _damage(results: Path) -> str | None:
 def _differences(settings, output_dir: Path, most: int = 3) -> str:
     """`` (theirs: transfer.method='pa', ...; this job's: 'lpa', ...)``: the first keys whose
     value differs between the results.json in ``output_dir`` and this job; "" if it tells none."""
-    import json
-
-    from kt.results import META_NAME
-
+    record = read_record(output_dir)
     try:
-        record = json.loads((output_dir / META_NAME).read_text())
         theirs = {**record["settings"], "seed": record["seed"], "label": record["label"]}
-    except (OSError, ValueError, KeyError, TypeError):
+    except (KeyError, TypeError):
         return ""
     ours = {**settings.science(), "seed": settings.seed, "label": settings.run_label}
     keys = sorted((k for k in set(theirs) | set(ours) if theirs.get(k, "unset") != ours.get(k, "unset")),
@@ -154,13 +151,9 @@ def _differences(settings, output_dir: Path, most: int = 3) -> str:
 def _other_code(output_dir: Path) -> str:
     """`` (written by other kt code: ...)`` when results.json records kt sources other than these;
     "" when they are these, or not recorded (an older kt)."""
-    import json
-
-    from kt.results import META_NAME
-
     try:
-        theirs = json.loads((output_dir / META_NAME).read_text())["kt"]["sources"]
-    except (OSError, ValueError, KeyError, TypeError):
+        theirs = read_record(output_dir)["kt"]["sources"]
+    except (KeyError, TypeError):
         return ""
     ours = sources_digest()[:16]
     return "" if theirs == ours else (f" (written by other kt code, sources {theirs}, this kt's {ours}: "

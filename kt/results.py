@@ -124,16 +124,21 @@ def write_results(directory, rows, config_hash: str = "", meta: dict | None = No
     return path
 
 
+def read_record(directory) -> dict:
+    """The ``results.json`` kt-run wrote in ``directory``; {} if there is none or it is unreadable."""
+    try:
+        record = json.loads((Path(directory) / META_NAME).read_text())
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
 def completed_config_hash(directory) -> str | None:
     """The config hash recorded beside a finished ``results.csv``, or None if there is none."""
     directory = Path(directory)
     if not (directory / RESULTS_NAME).is_file():
         return None
-    try:
-        record = json.loads((directory / META_NAME).read_text())
-    except (OSError, ValueError):
-        return None
-    value = record.get("config_hash") if isinstance(record, dict) else None
+    value = read_record(directory).get("config_hash")
     return value if isinstance(value, str) else None
 
 
@@ -181,11 +186,7 @@ def read_results(path) -> pd.DataFrame:
 def _recorded_settings(path: Path) -> str:
     """The run's settings kt-run recorded in the results.json beside ``path`` (``Settings.science``),
     as sorted JSON; "" when there are none (a file kt-run did not write, or an older kt)."""
-    try:
-        record = json.loads((path.parent / META_NAME).read_text())
-    except (OSError, ValueError):
-        return ""
-    settings = record.get("settings") if isinstance(record, dict) else None
+    settings = read_record(path.parent).get("settings")
     return json.dumps(settings, sort_keys=True) if isinstance(settings, dict) else ""
 
 
@@ -208,15 +209,12 @@ def _check_whole(path: Path, n_rows: int) -> None:
     if short:
         raise ResultsError(f"{path}: line {short[0]} has {lengths[short[0] - 1]} fields, the header "
                            f"{lengths[0]} (truncated or edited file)")
-    try:
-        record = json.loads((path.parent / META_NAME).read_text())
-    except (OSError, ValueError):
-        return  # not written by kt-run, or its record is gone: nothing to compare with
-    expected = record.get("rows") if isinstance(record, dict) else None
+    record = read_record(path.parent)  # {}: not written by kt-run, or its record is gone
+    expected = record.get("rows")
     if isinstance(expected, int) and expected != n_rows:
         raise ResultsError(f"{path}: holds {n_rows} rows but {META_NAME} beside it records "
                            f"{expected} (truncated or edited file)")
-    checksum = record.get("sha256") if isinstance(record, dict) else None
+    checksum = record.get("sha256")
     data = path.read_bytes().replace(b"\r\n", b"\n")  # kt writes \n; a copy may have made \r\n
     if isinstance(checksum, str) and checksum != _sha256(data):
         raise ResultsError(f"{path}: its bytes differ from the checksum {META_NAME} beside it "
