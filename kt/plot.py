@@ -160,7 +160,8 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     ax.set_ylim(0, 1)
     ax.set_xlabel("exploration time (s)")
     ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, experiment, robot)})")
-    ax.set_title(title)
+    source = report.source_data_text(frame, experiment, robot)
+    ax.set_title(f"{title}\n{source}" if source else title, fontsize="medium")
     ax.grid(alpha=0.3)
     # Inside, where it covers the least of the curves (low curves ended under a fixed lower right).
     where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0)) if many else dict(loc="best")
@@ -199,6 +200,9 @@ def fig5a(frame) -> Figure | None:
     colors = {lab: "tab:red" for lab in unfiltered}
     colors.update(_sequential_colors(list(thresholds.values())))
     styles = {lab: "--" for lab in unfiltered}
+    # Neighbouring thresholds' curves lie on one another in like colours: a line style each too.
+    styles.update({lab: ("-", "-.", (0, (5, 1)), ":", (0, (3, 1, 1, 1)))[i % 5]
+                   for i, lab in enumerate(thresholds.values())})
     return learning_curves(frame, "fig5", "Fig. 5a: three-link robots, LPA with threshold filter",
                            labels=[report.REFERENCE, *unfiltered, *thresholds.values()],
                            colors=colors, styles=styles, mark_transfers=False)
@@ -243,7 +247,9 @@ def fig5b(frame) -> Figure | None:
     ax.set_ylim(0, 1)
     ax.set_xlabel("transfer threshold (m, log scale)")
     ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, 'fig5')})")
-    ax.set_title("Fig. 5b: three-link robots, threshold at fractions of the total time")
+    source = report.source_data_text(frame, "fig5")
+    ax.set_title("Fig. 5b: three-link robots, threshold at fractions of the total time"
+                 + (f"\n{source}" if source else ""), fontsize="medium")
     ax.grid(alpha=0.3)
     counts = report.curve_stats(frame, "fig5")["n"]
     title = f"time: {_band_title(counts)}".replace("band", "bars")

@@ -39,6 +39,7 @@ ACCURACY_AIM = 0.95  # the project's aim for LPA transfer accuracy at 0.01 m
 ACCURACY_TOLERANCE = 0.025  # "about 92.75 %": within 2.5 percentage points
 REUSE_TOLERANCE = 0.05  # reuse fractions match the paper within 5 percentage points
 LIFT_TARGET = 0.15  # issue target: LPA at 180 s lifts the rate at 180 s by >= 0.15
+SLIGHT = 0.5  # claim e': the paper's "only a slight boost" of PA read as at most half LPA's lift
 KEEP_ORACLE_LIFT = 0.8  # negative-transfer criterion 1: keep >= 80 % of the oracle's lift
 MAX_DIP = 0.01  # negative-transfer criterion 2: never more than 0.01 below scratch
 
@@ -238,6 +239,31 @@ def _recorded_tolerance(frame) -> pd.Series:
         except (ValueError, KeyError, TypeError):
             known[text] = np.nan
     return frame["settings"].fillna("").map(known).astype(float)
+
+
+SOURCE_DATA_TEXT = {
+    "correspondence": "around the target's explored commands",
+    "uniform": "uniform over the source's joint range",
+    "babbling": "the source's own goal babbling",
+}
+
+
+def source_data_text(frame, experiment, robot=None) -> str | None:
+    """``source data: uniform over the source's joint range``: what the transfer runs of these
+    rows recorded as ``transfer.source_data`` (the same labels mean other runs under another);
+    None without transfer runs or records."""
+    rows = _select(frame, experiment, robot)
+    if "settings" not in rows.columns:
+        return None
+    values = set()
+    for text in rows.loc[rows["transfer"].fillna("none") != "none", "settings"].fillna("").unique():
+        try:
+            values.add(json.loads(text)["transfer.source_data"])
+        except (ValueError, KeyError, TypeError):
+            continue
+    if not values:
+        return None
+    return "source data: " + " / ".join(f"{v} ({SOURCE_DATA_TEXT.get(v, v)})" for v in sorted(values))
 
 
 def tolerance_text(frame, experiment=None, robot=None) -> str:
@@ -664,6 +690,16 @@ def _claim_pa_smaller_lift(frame):
     return text, all(p.mean < q.mean for p, q in pairs.values())
 
 
+def _claim_pa_slight_lift(frame):
+    pa = _need_transfers(frame, "fig3a", "pa")
+    lpa = _need_transfers(frame, "fig3b", "lpa")
+    common = sorted(set(pa) & set(lpa))
+    if not common:
+        raise _Missing("fig3a and fig3b share no transfer time")
+    ratios = {t: _lift(frame, "fig3a", pa[t]).mean / _lift(frame, "fig3b", lpa[t]).mean for t in common}
+    return _each(ratios, lambda r: f"PA's lift {r:.0%} of LPA's"), all(r <= SLIGHT for r in ratios.values())
+
+
 def _claim_pa_degrades(frame):
     labels = _need_transfers(frame, "fig3a", "pa")
     finals = {t: _final(frame, "fig3a", lab) for t, lab in labels.items()}
@@ -788,7 +824,9 @@ TWO_LINK_CLAIMS = (
     ("d", "LPA at 60 and 120 s: final rate not better than scratch (mean ≤ +1 s.e.)",
      "final benefit only from 180 s", _claim_early_final),
     ("e", "PA's lift at T smaller than LPA's at each T",
-     "PA barely helps (Fig. 3a vs 3b)", _claim_pa_smaller_lift),
+     "PA's boost smaller than LPA's (Fig. 3a vs 3b)", _claim_pa_smaller_lift),
+    ("e'", f"PA's lift at T at most {SLIGHT:.0%} of LPA's at each T",
+     "PA gives \"only a slight boost\" (Fig. 3a)", _claim_pa_slight_lift),
     ("f", "PA final rate below scratch for every T",
      "PA barely helps and then degrades the model", _claim_pa_degrades),
     ("g", f"LPA transfer accuracy at 0.01 m, transfer at 180 s, ≥ {ACCURACY_AIM:.0%}",
@@ -1026,9 +1064,11 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
     lines = _header(frame, files, list(skipped), notes)
     lines += ["## Results per experiment", ""]
     for experiment, robot in experiments(frame):
+        source = source_data_text(frame, experiment, robot)
         lines += [f"### {experiment} ({robot})", "",
                   f"Reaching rate within {tolerance_text(frame, experiment, robot)}, mean ± s.d. "
-                  "over seeds; transfer accuracy and reuse fraction per run.", "",
+                  "over seeds; transfer accuracy and reuse fraction per run."
+                  + (f" The transfer runs' {source}." if source else ""), "",
                   experiment_table(frame, experiment, robot), ""]
     lines += ["## Claims check", ""]
     every_run, frame = frame, claim_rows(frame)
@@ -1072,7 +1112,10 @@ def _negative_transfer_section(frame) -> list[str]:
     header += [f"rate at {t:g} s" for t in NEGATIVE_TRANSFER_TIMES]
     header += ["reuse fraction", f"keeps ≥ {KEEP_ORACLE_LIFT:.0%} of oracle lift",
                f"never > {MAX_DIP} below scratch", "ends ≥ scratch (−1 s.e.)", "all three"]
+    source = source_data_text(frame, "negative_transfer")
     return lines + [
         f"Oracle: `{ORACLE}` (the paper's ground-truth filter). Criteria apply to every label "
-        "that is not `scratch`, `lpa@900` or a `thr=` oracle.", "",
+        "that is not `scratch`, `lpa@900` or a `thr=` oracle."
+        + (f" The transfer runs' {source}: compare them with fig4_uniform, not with fig4 and fig5, "
+           "whose labels are the same." if source and "uniform" in source else ""), "",
         _md_table(header, negative_transfer_rows(frame)), ""]

@@ -128,8 +128,9 @@ def test_paired_difference_recovers_the_planted_lift(fig3_runs):
 
 def test_claims_reproduced_on_paper_like_data(fig3_runs):
     checked = claims(load_all([fig3_runs]))
-    for key in "abcdefg":
+    for key in [*"abcdefg", "e'"]:
         assert checked[key].verdict == report.REPRODUCED, (key, checked[key])
+    assert "T=60 s: PA's lift 25% of LPA's" in checked["e'"].measured  # 0.05 of 0.2: "slight"
     assert "+0.200 ± 0.010 s.e. (n=10)" in checked["b"].measured
     assert "T=60 s: -0.020 ± 0.010 s.e. (n=10)" in checked["d"].measured
     assert "97.0 ± 0.0 % (n=10)" in checked["g"].measured
