@@ -787,3 +787,22 @@ def test_save_figure_takes_a_folder_as_a_str(tmp_path):
     finally:
         plt.close(figure)
     assert [p.name for p in paths] == [f"x.{fmt}" for fmt in plot.FORMATS] and all(p.stat().st_size for p in paths)
+
+
+def test_the_transfer_runs_source_data_is_named_in_figures_and_report(tmp_path):
+    """negative_transfer's lpa@900 (uniform source data) and fig4's (around the correspondences)
+    carry one label: the report and the figure titles said nothing of the difference."""
+    for name, source_data in (("uniform", "uniform"), ("around", "correspondence")):
+        rows = rows_for(name, "lpa@180", 0, transfer_rate(180, 0.2, 0.1), transfer="lpa", transfer_at=180.0,
+                        accuracy=0.9, reuse=1.0)
+        write_results(tmp_path / name / "lpa", rows, meta={"settings": {"transfer.source_data": source_data}})
+        write_results(tmp_path / name / "scratch", rows_for(name, "scratch", 0, scratch_rate),
+                      meta={"settings": {"transfer.source_data": "uniform"}})  # no transfer: not read
+    frame, _ = report.prepare(load_all([tmp_path]))
+    assert report.source_data_text(frame, "uniform") == "source data: uniform (uniform over the source's joint range)"
+    assert report.source_data_text(frame, "around") == ("source data: correspondence (around the target's "
+                                                        "explored commands)")
+    text = report.build_report(load_all([tmp_path]))
+    assert "The transfer runs' source data: correspondence (around the target's explored commands)." in text
+    figure = plot.learning_curves(frame, "uniform", "title")  # a Figure of its own, not pyplot's
+    assert figure.axes[0].get_title() == "title\nsource data: uniform (uniform over the source's joint range)"
