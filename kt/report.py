@@ -177,26 +177,27 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         if not known.any() or (preset is None and not known.all()):
             continue
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"][known], recorded[known])}
-        # Keys some files lack (an option that does nothing there, a field another kt version
-        # did not have) say nothing about a difference: only keys every file recorded count.
+        # A key some files lack (an option that does nothing there, a field another kt version
+        # did not have) is compared among the files that recorded it: box-goal runs record no
+        # goal_cell, and workspace runs with two cells beside them are two configurations.
         # A run's length is none either where a shorter run is the longer one's first part (same
         # seed, same rows up to its end): without transfer, or with transfer.n_source set (by
         # default a transfer maps as many source samples as the run is long).
-        keys = set.intersection(*(set(p) for p in parsed.values()))
+        keys = set.union(*(set(p) for p in parsed.values()))
         if all(p.get("transfer.method") == "none" or p.get("transfer.n_source") is not None
                for p in parsed.values()):
             keys -= SAME_CURVE_KEYS
         keys = sorted(keys)
         if preset is not None:  # a paper preset's condition: what differs from the preset's own
             differing = sorted({key for key in keys if key in preset
-                                for p in parsed.values() if p[key] != preset[key]})
+                                for p in parsed.values() if key in p and p[key] != preset[key]})
         else:
             differing = [key for key in keys
-                         if len({json.dumps(p[key], sort_keys=True) for p in parsed.values()}) > 1]
+                         if len({json.dumps(p[key], sort_keys=True) for p in parsed.values() if key in p}) > 1]
         if not differing:
             continue
         for source, settings in parsed.items():
-            shown = [key for key in differing if preset is None or settings[key] != preset[key]]
+            shown = [key for key in differing if key in settings and (preset is None or settings[key] != preset[key])]
             renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in shown])
         new = sorted(set(renamed[source] for source in parsed))
         if preset is not None:

@@ -806,3 +806,20 @@ def test_the_transfer_runs_source_data_is_named_in_figures_and_report(tmp_path):
     assert "The transfer runs' source data: correspondence (around the target's explored commands)." in text
     figure = plot.learning_curves(frame, "uniform", "title")  # a Figure of its own, not pyplot's
     assert figure.axes[0].get_title() == "title\nsource data: uniform (uniform over the source's joint range)"
+
+
+def test_a_key_only_some_runs_record_still_keeps_its_values_apart(tmp_path):
+    """Box-goal runs record no explorer.goal_cell (it does nothing there): workspace runs with two
+    cells beside them were drawn as one curve, the rows of the file whose path sorts last."""
+    cases = (("box", {"explorer.goal_region": "box"}),
+             ("fine", {"explorer.goal_region": "workspace", "explorer.goal_cell": 0.01}),
+             ("coarse", {"explorer.goal_region": "workspace", "explorer.goal_cell": 0.2}))
+    for i, (name, settings) in enumerate(cases):
+        rows = rows_for("custom", "scratch", 0, lambda t, seed, i=i: scratch_rate(t, seed) * (1 - 0.1 * i))
+        write_results(tmp_path / name, rows, meta={"settings": settings})
+    frame, notes = report.prepare(load_all([tmp_path]))
+    assert sorted(frame["label"].unique()) == [
+        "scratch explorer.goal_cell=0.01 explorer.goal_region=workspace",
+        "scratch explorer.goal_cell=0.2 explorer.goal_region=workspace",
+        "scratch explorer.goal_region=box"]
+    assert not [n for n in notes if "more than one results file" in n]
