@@ -121,7 +121,8 @@ def _sequential_colors(labels, cmap="viridis"):
 def _qualitative_colors(labels):
     from matplotlib import colormaps
 
-    palette = colormaps["tab10"].colors
+    # tab10 repeats its colours from the eleventh curve on (a sweep of variants): tab20 then.
+    palette = colormaps["tab10" if len(labels) <= 10 else "tab20"].colors
     return {label: palette[i % len(palette)] for i, label in enumerate(labels)}
 
 
@@ -139,12 +140,19 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     labels = [lab for lab in (labels or list(table.index)) if lab in table.index]
     others = [lab for lab in labels if lab != report.REFERENCE]
     colors = {**_qualitative_colors(others), **(colors or {}), report.REFERENCE: "black"}
+    # Past tab20's 20 colours they come round again: dashed the second time, dotted the third.
+    styles = {**{lab: ("-", "--", ":")[(i // 20) % 3] for i, lab in enumerate(others)}, **(styles or {})}
     stats = report.curve_stats(frame, experiment, robot)
     counts = [int(table.at[label, "seeds"]) for label in labels]
     names = [label if n == max(counts) else f"{label} (n={n})" for label, n in zip(labels, counts)]
     # Many curves, or long names (variants: 'lpa@180 explorer.k=5'), get the legend beside the axes.
-    many = len(labels) > 7 or max(map(len, names), default=0) > 24
-    figure = _new_figure(9.5 if many else 7.0, 4.8)
+    longest = max(map(len, names), default=0)
+    many = len(labels) > 7 or longest > 24
+    # Beside the axes the legend needs its names' width: the axes would collapse under long ones.
+    # Beyond 16 curves it takes two columns, and the figure grows in height with them.
+    columns = 1 if len(labels) <= 16 else 2
+    width = 7.0 + (2.5 + 0.075 * max(longest - 24, 0)) * columns if many else 7.0
+    figure = _new_figure(width, max(4.8, 0.22 * len(labels) / columns + 1.2))
     ax = figure.add_subplot()
     for label, name in zip(labels, names):  # "(n=N)": an under-seeded condition
         curve = stats[stats["label"] == label].sort_values("time")
@@ -164,7 +172,7 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     ax.set_title(f"{title}\n{source}" if source else title, fontsize="medium")
     ax.grid(alpha=0.3)
     # Inside, where it covers the least of the curves (low curves ended under a fixed lower right).
-    where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0)) if many else dict(loc="best")
+    where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncols=columns) if many else dict(loc="best")
     ax.legend(title=_band_title(counts), fontsize="small", title_fontsize="small", **where)
     return figure
 

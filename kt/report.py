@@ -199,7 +199,7 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         for source, settings in parsed.items():
             shown = [key for key in differing if key in settings and (preset is None or settings[key] != preset[key])]
             renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in shown])
-        new = sorted(set(renamed[source] for source in parsed))
+        new = sorted(set(renamed[source] for source in parsed), key=_natural)
         if preset is not None:
             own = (f"the paper's figure and claims use the preset's own runs, labelled {label}"
                    if label in new else "none of them is the preset's own, so the claims have none")
@@ -1004,7 +1004,9 @@ def experiment_table(frame, experiment, robot) -> str:
     total = duration(frame, experiment, robot)
     extra = [c for c in ("transfer_accuracy", "reuse_fraction") if frame[c].notna().any()]
     header = ["label", "seeds"] + [f"{t:g} s" for t in times] + [f"final ({total:g} s)"]
-    header += [c.replace("_", " ") for c in extra]
+    # Transfer accuracy counts mapped points within the reaching tolerance (evaluation.tolerance).
+    header += [c.replace("_", " ") + (f" (≤ {tolerance_text(frame, experiment, robot)})"
+                                      if c == "transfer_accuracy" else "") for c in extra]
     rows = []
     for label in table.index:
         row = [label, int(table.at[label, "seeds"])]

@@ -223,6 +223,22 @@ def _check_whole(path: Path, n_rows: int) -> None:
         raise ResultsError(f"{path}: its last line has no end (truncated file)")
 
 
+def _walk(directory: Path) -> list[Path]:
+    """Every ``results.csv`` under ``directory``, through symlinked folders too (a folder of links
+    to the sweeps one compares; rglob does not follow them), each real folder once."""
+    found, seen = [], set()
+    for root, folders, names in os.walk(directory, followlinks=True):
+        real = os.path.realpath(root)
+        if real in seen:  # a link back up the tree, or two links to one folder
+            folders[:] = []
+            continue
+        seen.add(real)
+        folders.sort()
+        if RESULTS_NAME in names:
+            found.append(Path(root) / RESULTS_NAME)
+    return found
+
+
 def find_results(directories) -> list[Path]:
     """Every ``results.csv`` under the given directories (or files; one path alone too), sorted."""
     if isinstance(directories, (str, os.PathLike)):
@@ -236,7 +252,7 @@ def find_results(directories) -> list[Path]:
                                    "folder holding some)")
             found.append(directory)
         elif directory.is_dir():
-            found.extend(sorted(directory.rglob(RESULTS_NAME)))
+            found.extend(_walk(directory))
         else:
             raise ResultsError(f"{directory}: no such directory")
     return sorted(set(found))

@@ -823,3 +823,30 @@ def test_a_key_only_some_runs_record_still_keeps_its_values_apart(tmp_path):
         "scratch explorer.goal_cell=0.2 explorer.goal_region=workspace",
         "scratch explorer.goal_region=box"]
     assert not [n for n in notes if "more than one results file" in n]
+
+
+def test_a_figure_of_many_long_named_curves_keeps_its_axes_and_colours(tmp_path):
+    """24 variants named like 'lpa@180 explorer.k=10 explorer.noise=0.2': the axes collapsed
+    under the legend (matplotlib: 'constrained_layout not applied') and tab10's colours repeated."""
+    for i in range(24):
+        label = f"lpa@180 explorer.k={i} explorer.noise={i / 100:g} explorer.weights=uniform"
+        write_results(tmp_path / str(i), rows_for("custom", label, 0, scratch_rate))
+    frame, _ = report.prepare(load_all([tmp_path]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the collapse is a UserWarning at draw time
+        figure = plot.learning_curves(frame, "custom", "many")
+        plot.save_figure(figure, tmp_path / "out", "many")
+    lines = [line for line in figure.axes[0].get_lines() if not line.get_label().startswith("_")]
+    assert len({(line.get_color(), line.get_linestyle()) for line in lines}) == 24
+    assert figure.axes[0].get_position().width > 0.2  # of the figure: the axes did not collapse
+
+
+def test_results_are_found_through_symlinked_folders_once(fig3_runs, tmp_path):
+    """A folder of links to the sweeps one compares read as 'no results.csv found'."""
+    from kt.results import find_results
+
+    (tmp_path / "links").mkdir()
+    (tmp_path / "links" / "fig3").symlink_to(fig3_runs, target_is_directory=True)
+    (tmp_path / "links" / "again").symlink_to(fig3_runs, target_is_directory=True)  # read once
+    (tmp_path / "links" / "loop").symlink_to(tmp_path / "links", target_is_directory=True)
+    assert len(find_results([tmp_path / "links"])) == len(find_results([fig3_runs])) > 0
