@@ -680,24 +680,24 @@ def _claim_early_final(frame):
     return _each(finals, _fmt_paired), all(p.mean <= p.se_or_zero for p in finals.values())
 
 
-def _claim_pa_smaller_lift(frame):
+def _pa_and_lpa_lifts(frame) -> dict:
+    """``{T: (PA's lift, LPA's lift)}`` at the transfer times fig3a and fig3b share."""
     pa = _need_transfers(frame, "fig3a", "pa")
     lpa = _need_transfers(frame, "fig3b", "lpa")
     common = sorted(set(pa) & set(lpa))
     if not common:
         raise _Missing("fig3a and fig3b share no transfer time")
-    pairs = {t: (_lift(frame, "fig3a", pa[t]), _lift(frame, "fig3b", lpa[t])) for t in common}
+    return {t: (_lift(frame, "fig3a", pa[t]), _lift(frame, "fig3b", lpa[t])) for t in common}
+
+
+def _claim_pa_smaller_lift(frame):
+    pairs = _pa_and_lpa_lifts(frame)
     text = _each(pairs, lambda p: f"PA {p[0].mean:+.3f} vs LPA {p[1].mean:+.3f}")
     return text, all(p.mean < q.mean for p, q in pairs.values())
 
 
 def _claim_pa_slight_lift(frame):
-    pa = _need_transfers(frame, "fig3a", "pa")
-    lpa = _need_transfers(frame, "fig3b", "lpa")
-    common = sorted(set(pa) & set(lpa))
-    if not common:
-        raise _Missing("fig3a and fig3b share no transfer time")
-    ratios = {t: _lift(frame, "fig3a", pa[t]).mean / _lift(frame, "fig3b", lpa[t]).mean for t in common}
+    ratios = {t: p.mean / q.mean for t, (p, q) in _pa_and_lpa_lifts(frame).items()}
     return _each(ratios, lambda r: f"PA's lift {r:.0%} of LPA's"), all(r <= SLIGHT for r in ratios.values())
 
 
