@@ -783,7 +783,14 @@ def reuse_rows(frame) -> list[tuple]:
 def _claim_best_threshold(frame):
     _need(frame, "fig5")
     best = {t: _best_threshold(frame, "fig5", t) for _, t in fraction_times(frame, "fig5")}
-    text = _each(best, lambda b: f"{b[0]:g} m ({b[2]:.3f})", prefix="at ")
+    paper = threshold_labels(frame, "fig5").get(0.005)
+
+    def said(t, b):  # how far the paper's 0.005 m is from the best, paired by seed
+        if paper is None or np.isclose(b[0], 0.005):
+            return f"{b[0]:g} m ({b[2]:.3f})"
+        return f"{b[0]:g} m ({b[2]:.3f}; 0.005 m {_fmt_paired(_paired(frame, 'fig5', paper, t, b[1]))})"
+
+    text = "; ".join(f"at {t:g} s: {said(t, b)}" for t, b in best.items())
     return text, all(np.isclose(b[0], 0.005) for b in best.values())
 
 

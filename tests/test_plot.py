@@ -850,3 +850,21 @@ def test_results_are_found_through_symlinked_folders_once(fig3_runs, tmp_path):
     (tmp_path / "links" / "again").symlink_to(fig3_runs, target_is_directory=True)  # read once
     (tmp_path / "links" / "loop").symlink_to(tmp_path / "links", target_is_directory=True)
     assert len(find_results([tmp_path / "links"])) == len(find_results([fig3_runs])) > 0
+
+
+def test_the_best_threshold_claim_says_how_far_0005_m_is_from_the_best(tmp_path):
+    """Claim l named the best threshold alone: a winner 0.003 ahead read like a clear one."""
+    times = [float(t) for t in range(0, 5000, 60)] + [5000.0]
+    common = dict(robot="three_link", times=times, seeds=range(4), transfer="lpa", transfer_at=900.0,
+                  accuracy=1.0)
+
+    def rate(extra):
+        return lambda t, seed: 0.1 + 0.5 * t / 5000.0 + 0.005 * seed + (extra if t >= 900 else 0.0)
+
+    write_condition(tmp_path, "fig5", "scratch", rate(0.0), robot="three_link", times=times, seeds=range(4))
+    for threshold, extra in ((0.005, 0.2), (0.01, 0.25)):
+        write_condition(tmp_path, "fig5", f"lpa@900 thr={threshold:g}", rate(extra), threshold=threshold,
+                        reuse=report.PAPER_REUSE[threshold], **common)
+    checked = claims(load_all([tmp_path]))
+    assert checked["l"].verdict == report.NOT_REPRODUCED
+    assert "at 960 s: 0.01 m (0.454; 0.005 m -0.050 ± 0.000 s.e. (n=4))" in checked["l"].measured, checked["l"]
