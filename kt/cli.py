@@ -129,10 +129,9 @@ def _damage(results: Path) -> str | None:
     return None
 
 
-def _differences(settings, output_dir: Path, most: int = 3) -> str:
+def _differences(settings, record: dict, most: int = 3) -> str:
     """`` (theirs: transfer.method='pa', ...; this job's: 'lpa', ...)``: the first keys whose
-    value differs between the results.json in ``output_dir`` and this job; "" if it tells none."""
-    record = read_record(output_dir)
+    value differs between a job folder's results.json ``record`` and this job; "" if it tells none."""
     try:
         theirs = {**record["settings"], "seed": record["seed"], "label": record["label"]}
     except (KeyError, TypeError):
@@ -148,11 +147,11 @@ def _differences(settings, output_dir: Path, most: int = 3) -> str:
             + "; this job's: " + ", ".join(k if k == "..." else repr(ours.get(k, "unset")) for k in shown) + ")")
 
 
-def _other_code(output_dir: Path) -> str:
-    """`` (written by other kt code: ...)`` when results.json records kt sources other than these;
-    "" when they are these, or not recorded (an older kt)."""
+def _other_code(record: dict) -> str:
+    """`` (written by other kt code: ...)`` when a results.json ``record`` names kt sources other
+    than these; "" when they are these, or not recorded (an older kt)."""
     try:
-        theirs = read_record(output_dir)["kt"]["sources"]
+        theirs = record["kt"]["sources"]
     except (KeyError, TypeError):
         return ""
     ours = sources_digest()[:16]
@@ -277,7 +276,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
         if recorded == config_hash and damage is None:
-            log.info("already complete, skipped: %s%s", results, _other_code(output_dir))
+            log.info("already complete, skipped: %s%s", results, _other_code(read_record(output_dir)))
             return None
         if damage is not None:
             log.warning("%s; it holds this configuration's results, so running again (the old file "
@@ -291,8 +290,9 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                   "results.json); refusing to overwrite it (choose another hydra.run.dir / "
                   "hydra.sweep.dir, or move it)", error=OutputExists)
         else:
-            _fail(f"{results} already holds results of a different configuration{_differences(settings, output_dir)}; "
-                  "refusing to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
+            differences = _differences(settings, read_record(output_dir))
+            _fail(f"{results} already holds results of a different configuration{differences}; refusing "
+                  "to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
                   error=OutputExists)
     state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)
@@ -451,7 +451,7 @@ def _check_config_files(args: list[str]) -> str | None:
     schema = None
     hint = "mend it or move it out of the config dir"
     for folder in _config_dirs(args)[0]:
-        for path, group, content, error in _chosen_files(folder, args):
+        for path, group, text, content, error in _chosen_files(folder, args):
             if isinstance(error, yaml.YAMLError):
                 mark = getattr(error, "problem_mark", None)
                 where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -461,8 +461,7 @@ def _check_config_files(args: list[str]) -> str | None:
                 return f"{path} cannot be read ({error}); {hint}"
             if content is not None and not isinstance(content, dict):
                 return f"{path} is not a mapping of keys to values (it holds a {type(content).__name__}); {hint}"
-            if group in (None, "experiment") or not content or "defaults" in content \
-                    or "@package" in path.read_text():
+            if group in (None, "experiment") or not content or "defaults" in content or "@package" in text:
                 continue  # a preset, an included piece, a file composed from others: Hydra places its keys
             schema = OmegaConf.structured(Settings) if schema is None else schema
             for key in _dotted_keys(content):
@@ -473,10 +472,10 @@ def _check_config_files(args: list[str]) -> str | None:
 
 
 def _chosen_files(folder: Path, args: list[str]):
-    """(path, group, content, error) of each file in a config folder that this command reads: the
-    group options the command line names (sweeps too) or the packaged defaults choose, a top-level
-    config.yaml, and the files their defaults lists name, which come with group None (included
-    pieces, placed by Hydra)."""
+    """(path, group, text, content, error) of each file in a config folder that this command
+    reads: the group options the command line names (sweeps too) or the packaged defaults choose,
+    a top-level config.yaml, and the files their defaults lists name, which come with group None
+    (included pieces, placed by Hydra)."""
     import yaml
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from importlib.resources import files
@@ -504,11 +503,13 @@ def _chosen_files(folder: Path, args: list[str]):
         if path in seen or not path.is_file():
             continue
         seen.add(path)
+        text, content, error = "", None, None
         try:
-            content, error = yaml.safe_load(path.read_text()), None
+            text = path.read_text()
+            content = yaml.safe_load(text)
         except (yaml.YAMLError, OSError, UnicodeDecodeError) as failure:
-            content, error = None, failure
-        yield path, group if direct else None, content, error
+            error = failure
+        yield path, group if direct else None, text, content, error
         for g, option in _defaults_entries(content, path.parent.name if path.parent != folder else None):
             todo.append((folder / g / f"{option}.yaml", g, False))
 

@@ -10,6 +10,7 @@ the rows (and the run's wall time); it is renamed into place after the CSV, so a
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -147,9 +148,11 @@ def read_results(path) -> pd.DataFrame:
     path = Path(path)
     if not path.is_file():
         raise ResultsError(f"{path}: no such results file")
+    data = path.read_bytes()  # read once: parsed here, checked whole in _check_whole
+    record = read_record(path.parent)
     try:
         frame = pd.read_csv(
-            path, dtype={"label": str, "robot": str, "transfer": str, "experiment": str}
+            io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str, "experiment": str}
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None
@@ -158,7 +161,7 @@ def read_results(path) -> pd.DataFrame:
         raise ResultsError(f"{path}: missing columns {missing}")
     if frame.empty:
         raise ResultsError(f"{path}: holds no rows")
-    _check_whole(path, len(frame))
+    _check_whole(path, len(frame), data, record)
     for column in NUMERIC_COLUMNS:
         converted = pd.to_numeric(frame[column], errors="coerce")
         if (converted.isna() & frame[column].notna()).any():
@@ -179,43 +182,40 @@ def read_results(path) -> pd.DataFrame:
             "(truncated or edited file)"
         )
     frame["source_file"] = str(path)
-    frame["settings"] = _recorded_settings(path)
+    frame["settings"] = _recorded_settings(record)
     return frame
 
 
-def _recorded_settings(path: Path) -> str:
-    """The run's settings kt-run recorded in the results.json beside ``path`` (``Settings.science``),
+def _recorded_settings(record: dict) -> str:
+    """The run's settings kt-run recorded in the results.json beside a file (``Settings.science``),
     as sorted JSON; "" when there are none (a file kt-run did not write, or an older kt)."""
-    settings = read_record(path.parent).get("settings")
+    settings = record.get("settings")
     return json.dumps(settings, sort_keys=True) if isinstance(settings, dict) else ""
 
 
 def _sha256(data: bytes) -> str:
-    import hashlib
-
     return hashlib.sha256(data).hexdigest()
 
 
-def _check_whole(path: Path, n_rows: int) -> None:
+def _check_whole(path: Path, n_rows: int, data: bytes, record: dict) -> None:
     """A file cut short (a copy or a disk that stopped mid-write) parses as a shorter table, its
     last row padded with empty cells: refuse rows with fewer fields than the header, and a row
     count other than the one ``results.json`` beside the file recorded when kt wrote it. Its
     checksum there catches the rest: a file cut inside its last field (``custom`` read ``cus``,
     a made-up experiment) and hand edits that stay in range; where an older kt recorded none, a
-    file of kt's without its final newline is cut short."""
-    with open(path, newline="") as handle:
-        lengths = [len(row) for row in csv.reader(handle) if row]
+    file of kt's without its final newline is cut short. ``data``: the file's bytes; ``record``:
+    its results.json ({} for none)."""
+    lengths = [len(row) for row in csv.reader(io.StringIO(data.decode(), newline="")) if row]
     short = [i for i, length in enumerate(lengths[1:], start=2) if length != lengths[0]]
     if short:
         raise ResultsError(f"{path}: line {short[0]} has {lengths[short[0] - 1]} fields, the header "
                            f"{lengths[0]} (truncated or edited file)")
-    record = read_record(path.parent)  # {}: not written by kt-run, or its record is gone
-    expected = record.get("rows")
+    expected = record.get("rows")  # none: not written by kt-run, or its record is gone
     if isinstance(expected, int) and expected != n_rows:
         raise ResultsError(f"{path}: holds {n_rows} rows but {META_NAME} beside it records "
                            f"{expected} (truncated or edited file)")
     checksum = record.get("sha256")
-    data = path.read_bytes().replace(b"\r\n", b"\n")  # kt writes \n; a copy may have made \r\n
+    data = data.replace(b"\r\n", b"\n")  # kt writes \n; a copy may have made \r\n
     if isinstance(checksum, str) and checksum != _sha256(data):
         raise ResultsError(f"{path}: its bytes differ from the checksum {META_NAME} beside it "
                            "recorded when kt-run wrote it (truncated or edited file)")
