@@ -164,6 +164,12 @@ class ExplorerConfig:
     goal_cell: float = 0.02
     rate: float = 1.0
     motor_babbling: int = 10
+    # An inverse model of one's own (README, "An inverse model of one's own"): model_class is its
+    # class's import path, model_params its keyword arguments, model_batch the goals it predicts
+    # before it learns from their samples; null is kt's nearest-neighbour model (k, weights).
+    model_class: Optional[str] = None
+    model_params: Dict[str, Any] = field(default_factory=dict)
+    model_batch: int = 1
 
     def samples_by(self, seconds: float) -> int:
         """Samples collected in ``seconds`` of exploration: one every 1/rate s, so
@@ -186,6 +192,44 @@ class ExplorerConfig:
         _positive("explorer.rate", self.rate)
         _integer("explorer.motor_babbling", self.motor_babbling, 1,
                  "it must be an integer >= 1 (an empty model needs a first random command)")
+        _integer("explorer.model_batch", self.model_batch, 1,
+                 "it must be an integer >= 1 (goals predicted before the model learns from them)")
+        if self.model_class is None:
+            _check(not self.model_params, "explorer.model_params", self.model_params,
+                   "they are the keyword arguments of explorer.model_class, which is not set")
+        else:
+            self._model_class()  # its parameters: check_model_params, which knows the robot
+
+    def check_model_params(self, arm: PlanarArm) -> None:
+        """Make the inverse model of one's own with its parameters, as a run will: a
+        constructor's error now, not after the exploration before it."""
+        if self.model_class is None:
+            return
+        cls = self._model_class()
+        try:
+            cls(**self.model_arguments(cls, arm, random_state=0))
+        except Exception as error:
+            raise ConfigError(f"explorer.model_params={dict(self.model_params)!r} is not allowed: "
+                              f"{self.model_class}(**model_params) failed: {type(error).__name__}: "
+                              f"{error}") from None
+
+    def model_arguments(self, cls: type, arm: PlanarArm, random_state: int) -> dict:
+        """``model_params``, plus ``joint_limits`` (a list of [lower, upper] radians), ``reach``
+        (metres) and ``random_state`` where the class's constructor names them."""
+        from kt.plugins import class_arguments
+
+        return class_arguments(cls, self.model_params, joint_limits=arm.limits_array.tolist(),
+                               reach=arm.reach, random_state=random_state)
+
+    def _model_class(self) -> type:
+        """The class explorer.model_class names (imported; ConfigError if it cannot be)."""
+        from kt.plugins import import_class
+
+        try:
+            return import_class(self.model_class, ("predict(x)", "partial_fit(q, x)"),
+                                "the inverse model class")
+        except ValueError as error:
+            raise ConfigError(f"explorer.model_class={self.model_class!r} is not allowed: {error}") from None
 
 
 @dataclass
@@ -271,7 +315,7 @@ class TransferConfig:
             return
         cls = self._map_class()
         try:
-            cls(**map_arguments(cls, self.map_params, motor_dims=motor_dims, random_state=0))
+            cls(**map_arguments(cls, self.map_params, motor_dims, random_state=0))
         except Exception as error:
             raise ConfigError(f"transfer.map_params={dict(self.map_params)!r} is not allowed: "
                               f"{self.map_class}(**map_params) failed: {type(error).__name__}: "
@@ -355,6 +399,12 @@ class Settings:
         self.explorer.validate()
         self.transfer.validate()
         self.transfer.check_map_params(len(self.robot.target.lengths))
+        self.explorer.check_model_params(self.robot.target.arm())
+        _check(self.explorer.model_class is None or self.transfer.inverse_model == "knn"
+               or self.transfer.method == "none", "transfer.inverse_model", self.transfer.inverse_model,
+               f"with explorer.model_class={self.explorer.model_class} the run's inverse model is "
+               "that class from the start; transfer.inverse_model=mlp would replace it at the "
+               "transfer (use one or the other)")
         self.schedule.validate(self.transfer)
         self.evaluation.validate()
         samples = self.schedule.duration * self.explorer.rate
@@ -401,14 +451,16 @@ class Settings:
             label += f" thr={t.threshold:g}"
         if t.filter == "density":
             label += f" density={t.filter_quantile:g}"
-        knn = t.inverse_model == "knn"  # the remedies below act on the nearest-neighbour model
+        # The remedies below act on kt's nearest-neighbour model (an MLP or a model of one's own
+        # replaces it: _no_effect).
+        knn = t.inverse_model == "knn" and self.explorer.model_class is None
         if knn and t.weight != 1.0:
             label += f" w={t.weight:g}"
         if knn and t.weight_decay is not None:
             label += f" tau={t.weight_decay:g}"
         if knn and t.forget_radius is not None:
             label += f" forget={t.forget_radius:g}"
-        if not knn:
+        if t.inverse_model != "knn":
             label += f" {t.inverse_model}"
         return label
 
@@ -441,6 +493,17 @@ class Settings:
                 groups.append(([f"transfer.{name}" for name in ("weight", "weight_decay", "forget_radius")],
                                with_ + "transfer.inverse_model=mlp (they act on the nearest-neighbour "
                                "model, which the MLP replaces from the transfer on)"))
+            if e.model_class is not None:
+                groups.append(([f"transfer.{name}" for name in ("weight", "weight_decay", "forget_radius")],
+                               with_ + f"explorer.model_class={e.model_class} (they act on kt's "
+                               "nearest-neighbour model, which that class replaces)"))
+        if e.model_class is None:
+            groups.append((["explorer.model_batch"], with_ + "kt's nearest-neighbour model (it is "
+                           "for a model of one's own, explorer.model_class)"))
+        else:
+            groups.append((["explorer.k", "explorer.weights"], with_ + f"explorer.model_class="
+                           f"{e.model_class} (they are kt's nearest-neighbour model's; a model of "
+                           "one's own takes explorer.model_params)"))
         if e.goal_region != "workspace":
             groups.append((["explorer.goal_cell"], with_ + f"explorer.goal_region={e.goal_region} (it "
                            "is the workspace raster's cell)"))
@@ -477,6 +540,7 @@ class Settings:
         for key in ("conditions", "seed", "label", "experiment", "condition"):
             data.pop(key)
         _drop_unset_map(data["transfer"])
+        _drop_unset_model(data["explorer"])
         if self.transfer.method == "none":  # nothing is transferred: the source and when, unused
             data["transfer"] = {"method": "none"}
             data["schedule"].pop("transfer_at")
@@ -493,6 +557,7 @@ class Settings:
         data = asdict(self)
         data.pop("conditions")
         _drop_unset_map(data["transfer"])  # as before these keys existed: resume keeps working
+        _drop_unset_model(data["explorer"])
         # Every key as composed, even those without effect: a preset's scratch condition is
         # composed on transfer=lpa (source_data=correspondence) and transfer=none on none.yaml
         # (uniform), and both hashes are in existing sweep folders (tests/test_config.py pins them).
@@ -504,17 +569,9 @@ def map_arguments(cls: type, map_params: dict, motor_dims: int, random_state: in
     """A map class's keyword arguments: ``map_params``, plus ``motor_dims`` (the number of joints)
     and ``random_state`` (drawn per run, as LPA's) where its constructor takes them and
     ``map_params`` does not set them."""
-    import inspect
+    from kt.plugins import class_arguments
 
-    arguments = dict(map_params)
-    try:
-        accepted = inspect.signature(cls).parameters
-    except (TypeError, ValueError):
-        return arguments
-    for name, value in (("motor_dims", motor_dims), ("random_state", random_state)):
-        if name in accepted and name not in arguments:
-            arguments[name] = value
-    return arguments
+    return class_arguments(cls, map_params, motor_dims=motor_dims, random_state=random_state)
 
 
 def _drop_unset_map(transfer: dict) -> None:
@@ -522,6 +579,15 @@ def _drop_unset_map(transfer: dict) -> None:
     if transfer.get("map_class") is None and not transfer.get("map_params"):
         transfer.pop("map_class", None)
         transfer.pop("map_params", None)
+
+
+def _drop_unset_model(explorer: dict) -> None:
+    """Leave out model_class, model_params and model_batch where no inverse model of one's own
+    is set and they keep their defaults: configurations hash as before these keys existed."""
+    if (explorer.get("model_class") is None and not explorer.get("model_params")
+            and explorer.get("model_batch") == 1):
+        for key in ("model_class", "model_params", "model_batch"):
+            explorer.pop(key, None)
 
 
 def _flatten(data: dict, prefix: str = "") -> dict:

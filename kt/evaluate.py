@@ -210,12 +210,12 @@ class Evaluator:
 
     def errors(self) -> np.ndarray:
         model = self.model
+        if not model.has_active():  # before the first sample every model commands the same
+            home = self.arm.limits_array.mean(axis=1, keepdims=True).T
+            return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)
         if self.parametric is not None:
             q = np.clip(self.parametric.predict(self.points), self.lower, self.upper)
             return np.linalg.norm(self.arm.forward(q) - self.points, axis=1)
-        if not model.has_active():
-            home = self.arm.limits_array.mean(axis=1, keepdims=True).T
-            return np.linalg.norm(self.arm.forward(home) - self.points, axis=1)
         n = model.n_stored
         fresh = self.seen == 0 or n - self.seen > self.FRESH_SEARCH
         changed = np.zeros(self.points.shape[0], dtype=np.bool_)

@@ -27,7 +27,7 @@ import numpy as np
 from kt.config import ConfigError, Settings, map_arguments
 from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
 from kt.explore import Forgetting, GoalBabbling
-from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse
+from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse, OwnInverse
 from kt.robots import RobotPair
 from kt.transfer import make_map, map_class, transfer_accuracy
 
@@ -50,6 +50,14 @@ class TransferOutcome:
         return self.n_kept / self.n_source
 
 
+def own_inverse_model(cfg, arm, rng: np.random.Generator) -> OwnInverse:
+    """The inverse model of one's own that ``explorer.model_class`` names, made for ``arm`` with
+    ``explorer.model_params`` (and a ``random_state`` drawn from ``rng`` if it takes one)."""
+    cls = cfg._model_class()
+    arguments = cfg.model_arguments(cls, arm, random_state=int(rng.integers(2**31 - 1)))
+    return OwnInverse(cls(**arguments), cfg.model_class, arm.n_joints)
+
+
 def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarray,
                 rng: np.random.Generator) -> np.ndarray:
     """Commands (n, d) of the source experience ``xi_s`` to transfer.
@@ -66,8 +74,10 @@ def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarr
     if settings.transfer.source_data == "babbling":
         cfg = settings.explorer
         model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights)
+        learner = own_inverse_model(cfg, source, rng) if cfg.model_class else None
         GoalBabbling.create(source, model, rng, noise=cfg.noise, goal_region=cfg.goal_region,
-                            goal_cell=cfg.goal_cell, motor_babbling=cfg.motor_babbling).explore(n)
+                            goal_cell=cfg.goal_cell, motor_babbling=cfg.motor_babbling,
+                            learner=learner, learner_batch=cfg.model_batch).explore(n)
         return model.samples()[0]
     limits = source.limits_array
     picks = rng.integers(0, correspondences_q.shape[0], size=n)
@@ -206,7 +216,9 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
         keep &= domain_map.log_density(np.hstack([q_s, source.forward(q_s)])) >= floor
     first = model.n_stored
     model.partial_fit(q_hat[keep], x_hat[keep], group=TRANSFERRED)
-    if explorer is not None:
+    if explorer is not None and explorer.learner is not None:  # a model of one's own learns them
+        explorer.learner.partial_fit(q_hat[keep], x_hat[keep], group=TRANSFERRED)
+    elif explorer is not None:
         forgetting = None
         if cfg.forget_radius is not None:
             limits = target.limits_array
@@ -318,13 +330,17 @@ def run(settings: Settings, progress=None) -> list[dict]:
     pair = settings.robot.pair()
     _warn_if_renamed_arms(pair)
     target = pair.target
-    explorer_rng, transfer_rng = np.random.default_rng(np.random.SeedSequence(settings.seed)).spawn(2)
+    # The third stream seeds a model of one's own (the first two are as they were before it).
+    explorer_rng, transfer_rng, model_rng = np.random.default_rng(
+        np.random.SeedSequence(settings.seed)).spawn(3)
     cfg = settings.explorer
     model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights,
                                     transfer_weight=settings.transfer.weight)
+    learner = own_inverse_model(cfg, target, model_rng) if cfg.model_class else None
     explorer = GoalBabbling.create(target, model, explorer_rng, noise=cfg.noise,
                                    goal_region=cfg.goal_region, goal_cell=cfg.goal_cell,
-                                   motor_babbling=cfg.motor_babbling)
+                                   motor_babbling=cfg.motor_babbling, learner=learner,
+                                   learner_batch=cfg.model_batch)
     points = evaluation_points(target, settings.evaluation.spacing)
     if len(points) < FEW_TEST_POINTS:
         log.warning("evaluation.spacing=%g m leaves %d test point%s, so the reaching rate moves in "
@@ -344,6 +360,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
         log.warning("explorer.noise=%g is a standard deviation of %g joint ranges: most commands are "
                     "clipped to a joint limit (the default is 0.05)", cfg.noise, cfg.noise)
     evaluator = Evaluator(target, model, points)
+    evaluator.parametric = learner
     pending_transfer = settings.transfer.method != "none"
     outcome = None
     rows = []
@@ -356,7 +373,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
         if pending_transfer and settings.schedule.transfer_at <= when:
             explore_until(settings.schedule.transfer_at)
             outcome = transfer(pair, model, settings, transfer_rng, explorer)
-            evaluator.parametric = explorer.parametric
+            evaluator.parametric = explorer.learner or explorer.parametric
             pending_transfer = False
         explore_until(when)
         rows.append(_row(settings, when, evaluator.errors(), model, outcome))

@@ -235,6 +235,12 @@ class GoalBabbling:
     forgetting: Forgetting = _NO_FORGETTING
     parametric: object = None  # an MLPInverse that takes over prediction after the transfer
     window: int = 256  # own samples (the newest) each online update of ``parametric`` uses
+    # An inverse model of one's own (kt.models.OwnInverse, explorer.model_class): it predicts
+    # every goal from the start, ``learner_batch`` goals at a time, and learns each batch's
+    # samples after its last step. ``model`` still stores every sample (for the transfer and
+    # the counts) but predicts nothing.
+    learner: object = None
+    learner_batch: int = 1
     _motor: _Block | None = field(default=None, repr=False)  # motor babbling's commands
     _batch: _Block | None = field(default=None, repr=False)  # the parametric model's batch
 
@@ -252,7 +258,7 @@ class GoalBabbling:
 
     @classmethod
     def create(cls, arm, model, rng: np.random.Generator, noise=0.05, goal_region="box",
-               goal_cell=0.02, motor_babbling=10):
+               goal_cell=0.02, motor_babbling=10, learner=None, learner_batch=1):
         goal_rng, noise_rng, motor_rng = rng.spawn(3)
         return cls(
             arm=arm, model=model, region=GoalRegion(arm, goal_region, goal_cell), noise=noise,
@@ -260,6 +266,7 @@ class GoalBabbling:
             goal_stream=Stream(goal_rng, arm.n_sensory + 1),
             noise_stream=Stream(noise_rng, arm.n_joints, kind="normal"),
             motor_stream=Stream(motor_rng, arm.n_joints),
+            learner=learner, learner_batch=learner_batch,
         )
 
     def explore(self, n_steps: int) -> None:
@@ -276,7 +283,10 @@ class GoalBabbling:
                 self._motor = _Block(q, self.arm.forward(q))
             steps = min(babble, self._motor.left)
             first = self.model.n_stored
-            self.model.partial_fit(*self._motor.take(steps), group=OWN)
+            q, x = self._motor.take(steps)
+            self.model.partial_fit(q, x, group=OWN)
+            if self.learner is not None:
+                self.learner.partial_fit(q, x, group=OWN)
             self.n_own += steps
             babble -= steps
             if self.since_transfer >= 0:
@@ -286,8 +296,13 @@ class GoalBabbling:
                     model.group_weights_, model.transfer_weight, self.weight_decay_steps,
                     self.since_transfer, f.tree, f.active, f.index, f.radius)
         sigma = self.noise * (upper - lower)
+        if self.learner is not None:
+            self._explore_batches(remaining, lower, upper, sigma, self.learner, self.learner_batch,
+                                  lambda block: self.learner.partial_fit(block.q, block.x, group=OWN))
+            return
         if self.parametric is not None:
-            self._explore_parametric(remaining, lower, upper, sigma)
+            self._explore_batches(remaining, lower, upper, sigma, self.parametric, 64,
+                                  self._update_parametric)
             return
         lengths = self._lengths
         model = self.model
@@ -305,23 +320,26 @@ class GoalBabbling:
             self.n_own += steps
             remaining -= steps
 
-    def _explore_parametric(self, n_steps, lower, upper, sigma, batch: int = 64) -> None:
-        """Goal babbling with a parametric model: predict a batch of goals, execute, then update
-        the model on the newest ``window`` own samples (the transferred data is never replayed).
-        A batch is predicted whole and its samples stored as its steps come; the update follows
-        its last step, so an evaluation inside a batch changes nothing."""
+    def _explore_batches(self, n_steps, lower, upper, sigma, predictor, batch, update) -> None:
+        """Goal babbling with a model other than kt's compiled one: predict a batch of goals,
+        execute, store the samples as the batch's steps come, and call ``update(block)`` after
+        its last step. An evaluation inside a batch then changes nothing."""
         while n_steps > 0:
             if self._batch is None or self._batch.left == 0:
                 goals = self.region.goals(self.goal_stream.take(batch))
-                q = np.clip(self.parametric.predict(goals) + self.noise_stream.take(batch) * sigma, lower, upper)
+                q = np.clip(predictor.predict(goals) + self.noise_stream.take(batch) * sigma, lower, upper)
                 self._batch = _Block(q, self.arm.forward(q))
             steps = min(n_steps, self._batch.left)
             self.model.partial_fit(*self._batch.take(steps), group=OWN)
             self.n_own += steps
             n_steps -= steps
-            if self._batch.left:
-                continue  # the update waits for the batch's last step
-            n = self.model.n_stored
-            recent = slice(max(0, n - self.window), n)
-            own = self.model.group_[recent] == OWN
-            self.parametric.partial_fit(self.model.q_[recent][own], self.model.coords_[recent][own])
+            if self._batch.left == 0:
+                update(self._batch)
+
+    def _update_parametric(self, block: _Block) -> None:
+        """The MLP's online update: the newest ``window`` own samples (the transferred data is
+        never replayed)."""
+        n = self.model.n_stored
+        recent = slice(max(0, n - self.window), n)
+        own = self.model.group_[recent] == OWN
+        self.parametric.partial_fit(self.model.q_[recent][own], self.model.coords_[recent][own])

@@ -273,3 +273,56 @@ class MLPInverse:
             raise RuntimeError("MLPInverse has not been trained: call partial_fit first")
         out = self.network.predict(np.asarray(x, dtype=float) / self.reach)
         return self.lower + np.asarray(out).reshape(len(x), -1) * self.span
+
+
+class OwnInverse:
+    """An inverse model of one's own (``explorer.model_class``) as a run calls it.
+
+    The class has ``predict(x)`` -> commands (n, d) for positions (n, m) and ``partial_fit(q, x)``
+    for new samples in row order: the robot's own as they come (a batch of
+    ``explorer.model_batch``), and the transferred ones at the transfer, with ``group=1`` if its
+    ``partial_fit`` names a ``group`` parameter (own samples then come with ``group=0``). A
+    failure in either, a prediction of the wrong shape or with NaN, ends the run with one
+    ConfigError naming the class and where it failed.
+    """
+
+    def __init__(self, instance, name: str, n_joints: int):
+        from kt.plugins import accepts
+
+        self.instance, self.name, self.n_joints = instance, name, n_joints
+        self._group = accepts(instance.partial_fit, "group")
+
+    def _failed(self, call: str, error: Exception):
+        from kt.config import ConfigError
+        from kt.plugins import failure
+
+        return ConfigError(f"explorer.model_class={self.name}: {call} failed: {failure(error)}")
+
+    def partial_fit(self, q, x, group: int = OWN):
+        if len(q) == 0:
+            return self
+        try:
+            if self._group:
+                self.instance.partial_fit(q, x, group=group)
+            else:
+                self.instance.partial_fit(q, x)
+        except Exception as error:  # noqa: BLE001 - the class is the user's: say where it failed
+            raise self._failed("partial_fit", error) from None
+        return self
+
+    def predict(self, x) -> np.ndarray:
+        from kt.config import ConfigError
+
+        try:
+            q = np.asarray(self.instance.predict(x), dtype=float)
+        except Exception as error:  # noqa: BLE001
+            raise self._failed("predict", error) from None
+        if q.shape != (len(x), self.n_joints):
+            raise ConfigError(f"explorer.model_class={self.name}: predict returned shape {q.shape} "
+                              f"for {len(x)} positions; it must return one row of {self.n_joints} "
+                              "joint angles per position")
+        if not np.isfinite(q).all():
+            bad = int((~np.isfinite(q).all(axis=1)).sum())
+            raise ConfigError(f"explorer.model_class={self.name}: predict returned NaN or infinite "
+                              f"commands for {bad} of {len(x)} positions")
+        return q

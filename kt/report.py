@@ -153,6 +153,9 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
 
 # Recorded settings that do not make another configuration (see _separate_configurations).
 SAME_CURVE_KEYS = frozenset({"schedule.duration"})
+# Keys a run records only when set away from their default: a run without one has the default
+# (results.json of a run with kt's nearest-neighbour model holds no explorer.model_class).
+UNRECORDED_DEFAULTS = {"explorer.model_class": None}
 
 
 def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
@@ -171,12 +174,18 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     for (experiment, robot, label), group in files.groupby(["experiment", "robot", "label"]):
         recorded = group["settings"].fillna("")
         preset = preset_settings(experiment).get(label) if PAPER_ROBOTS.get(experiment) == robot else None
+        if preset is not None:
+            preset = {**UNRECORDED_DEFAULTS, **preset}
         # Files that recorded no settings (older kt, hand-made): beside a preset each other file
         # is still compared with it; without one, the group cannot be told apart at all.
         known = recorded != ""
         if not known.any() or (preset is None and not known.all()):
             continue
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"][known], recorded[known])}
+        for key, default in UNRECORDED_DEFAULTS.items():
+            if any(key in p for p in parsed.values()):
+                for p in parsed.values():
+                    p.setdefault(key, default)
         # A key some files lack (an option that does nothing there, a field another kt version
         # did not have) is compared among the files that recorded it: box-goal runs record no
         # goal_cell, and workspace runs with two cells beside them are two configurations.

@@ -546,7 +546,7 @@ def map_class(name: str, path: str | None = None) -> type:
     A map class takes its parameters as keyword arguments and has ``fit(z_source, z_target)``
     (returning itself) and ``transform(z)``, z rows ``[q, x]``; ``log_density(z)`` if the density
     filter is to use it. ValueError in one sentence if ``path`` gives no such class."""
-    import importlib
+    from kt.plugins import import_class
 
     if path is None:
         if name not in MAPS:
@@ -554,18 +554,8 @@ def map_class(name: str, path: str | None = None) -> type:
             raise ValueError(f"unknown transfer map {name!r}; valid names are {valid} (or a class "
                              f"of one's own as transfer.map_class)")
         return MAPS[name]
-    module_name, _, class_name = path.rpartition(".")
-    try:
-        found = getattr(importlib.import_module(module_name), class_name) if module_name else None
-    except ImportError as error:
-        raise ValueError(f"cannot import {module_name} for the map class {path} ({error}; is the "
-                         f"folder holding it on PYTHONPATH?)") from None
-    except AttributeError:
-        raise ValueError(f"module {module_name} has no {class_name}") from None
-    if not isinstance(found, type) or not all(callable(getattr(found, m, None)) for m in ("fit", "transform")):
-        raise ValueError(f"{path} is not a class with fit(z_source, z_target) and transform(z) "
-                         f"(give its import path, package.module.Class)")
-    return found
+    methods = ("fit(z_source, z_target)", "transform(z)")
+    return import_class(path, methods, "the map class")
 
 
 def make_map(name: str, path: str | None = None, **params):

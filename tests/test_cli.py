@@ -636,6 +636,27 @@ def test_a_transfer_map_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
         "kt-run: error: transfer='shifted' is not allowed: valid transfer configs: lpa, none, pa, shift"]
 
 
+def test_an_inverse_model_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
+    """The README's recipe: a class in a module of one's own, an explorer YAML on top of
+    goal_babbling in a --config-dir; a class that fails in the run is one sentence, no results."""
+    (tmp_path / "conf" / "explorer").mkdir(parents=True)
+    (tmp_path / "conf" / "explorer" / "affine.yaml").write_text(
+        "defaults:\n  - goal_babbling\n  - _self_\nmodel_class: models_of_our_own.Affine\n"
+        "model_params: {ridge: 0.001}\nmodel_batch: 4\n")
+    env = {"PYTHONPATH": str(Path(__file__).parent)}
+    done = kt_run(tmp_path, "--config-dir", str(tmp_path / "conf"), "explorer=affine", *SMALL, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    settings = json.loads((tmp_path / "run" / META_NAME).read_text())["settings"]
+    assert (settings["explorer.model_class"], settings["explorer.model_params.ridge"],
+            settings["explorer.model_batch"]) == ("models_of_our_own.Affine", 0.001, 4)
+    assert "explorer.k" not in settings  # kt's model's option: no effect here
+    wrong = kt_run(tmp_path / "wrong", "explorer.model_class=models_of_our_own.WrongShape", *SMALL, env=env)
+    assert wrong.returncode == 2 and output_lines(wrong) == [
+        "kt-run: error: explorer.model_class=models_of_our_own.WrongShape: predict returned shape "
+        "(1, 1) for 1 positions; it must return one row of 2 joint angles per position"]
+    assert not (tmp_path / "wrong" / "run" / "results.csv").exists()
+
+
 def test_a_preset_without_m_is_allowed_when_no_job_or_a_sweep_runs(tmp_path):
     """The refusal of experiment=NAME alone is for one job: help, the composed config and
     hydra.mode=MULTIRUN pass."""

@@ -680,8 +680,33 @@ def test_a_map_class_of_ones_own_runs_as_kts_would(settings_for):
      "transfer.map_class, which is not set"),
     (("transfer.method=shift", "transfer.map_class=maps_of_our_own.Shift", "transfer.filter=density"),
      "transfer.filter='density' is not allowed: the density filter needs transfer=lpa"),
+    # An inverse model of one's own (explorer.model_class): refused before the run as well.
+    (("explorer.model_class=models_of_our_own.Missing",),
+     "explorer.model_class='models_of_our_own.Missing' is not allowed: module models_of_our_own has no Missing"),
+    (("explorer.model_class=no_such_module.Model",),
+     "explorer.model_class='no_such_module.Model' is not allowed: cannot import no_such_module for "
+     "the inverse model class no_such_module.Model"),
+    (("explorer.model_class=models_of_our_own.NOT_A_CLASS",),
+     "explorer.model_class='models_of_our_own.NOT_A_CLASS' is not allowed: models_of_our_own.NOT_A_CLASS "
+     "is not a class with predict(x) and partial_fit(q, x)"),
+    (("explorer.model_class=Affine",),
+     "explorer.model_class='Affine' is not allowed: 'Affine' is not an import path of a class (give "
+     "package.module.Class"),
+    (("+explorer.model_params.ridge=2",),
+     "explorer.model_params={'ridge': 2} is not allowed: they are the keyword arguments of "
+     "explorer.model_class, which is not set"),
+    (("explorer.model_class=models_of_our_own.NeedsWidth",),
+     "explorer.model_params={} is not allowed: models_of_our_own.NeedsWidth(**model_params) failed: "
+     "TypeError"),
+    (("explorer.model_class=models_of_our_own.Affine", "+explorer.model_params.kk=1"),
+     "explorer.model_params={'kk': 1} is not allowed: models_of_our_own.Affine(**model_params) failed: "
+     "TypeError"),
+    (("explorer.model_batch=0",), "explorer.model_batch=0 is not allowed: it must be an integer >= 1"),
+    (("explorer.model_class=models_of_our_own.Affine", "transfer.inverse_model=mlp"),
+     "transfer.inverse_model='mlp' is not allowed: with explorer.model_class=models_of_our_own.Affine "
+     "the run's inverse model is that class from the start"),
 ])
-def test_a_map_class_that_cannot_work_is_one_sentence(settings_for, overrides, message):
+def test_a_class_of_ones_own_that_cannot_work_is_one_sentence(settings_for, overrides, message):
     from kt.config import ConfigError
 
     with pytest.raises(ConfigError) as raised:
@@ -766,3 +791,85 @@ def test_the_density_filter_takes_a_map_class_with_log_density(settings_for):
     settings = settings_for(*SMALL, "transfer.method=mylpa", "transfer.filter=density",
                             "transfer.map_class=maps_of_our_own.WrappedLPA")
     assert settings.run_label == "mylpa@30 density=0.05"
+
+
+# ----------------------------------------------------------------------- inverse models of one's own
+OWN_MODEL = ("schedule.duration=300", "schedule.eval_every=30", "schedule.transfer_at=90")
+
+
+@pytest.mark.parametrize("transfer", ["none", "lpa"])
+def test_kts_own_model_as_a_model_of_ones_own_gives_the_default_runs_rows(settings_for, transfer):
+    """explorer.model_class plugs an inverse model in: kt's nearest-neighbour model behind the
+    plain predict/partial_fit interface sees the same goals, noise and samples, so its run is the
+    compiled default's, the transferred samples included (positions come from numpy's forward
+    kinematics there, the compiled loop's elsewhere: the last bit of mean_error may differ)."""
+    default = quiet_run(settings_for(*OWN_MODEL, f"transfer={transfer}"))
+    mine = quiet_run(settings_for(*OWN_MODEL, f"transfer={transfer}",
+                                  "explorer.model_class=models_of_our_own.WrappedKNN"))
+    assert len(mine) == len(default) == 11
+    for a, b in zip(default, mine):
+        assert b["mean_error"] == pytest.approx(a["mean_error"], rel=1e-12, abs=0)
+        assert {k: v for k, v in a.items() if k != "mean_error"} == {k: v for k, v in b.items() if k != "mean_error"}
+    assert default[-1]["n_transferred"] == (300 if transfer == "lpa" else 0)
+
+
+def test_a_model_of_ones_own_decides_the_curve(settings_for):
+    """The class predicts every goal and every test point: an affine least-squares model learns
+    far less than k-NN; model_params reach it; its seed comes from the run's seed."""
+    knn = quiet_run(settings_for(*OWN_MODEL))
+    affine = quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine"))
+    assert affine[-1]["reaching_rate"] < knn[-1]["reaching_rate"] / 3
+    assert affine[-1]["n_own"] == 300 and affine[-1]["n_transferred"] == 300
+    ridged = quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine",
+                                    "+explorer.model_params.ridge=1e6"))
+    assert ridged[-1]["mean_error"] != affine[-1]["mean_error"]
+    seeded = [quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Seeded",
+                                     "transfer=none", f"seed={seed}")) for seed in (0, 0, 1)]
+    assert seeded[0] == seeded[1] and seeded[0][-1]["mean_error"] != seeded[2][-1]["mean_error"]
+
+
+def test_a_model_of_ones_own_learns_in_batches_however_the_schedule_cuts_them(settings_for):
+    """explorer.model_batch goals are predicted before the model learns from their samples; an
+    evaluation inside a batch changes no later row."""
+    def rows(*extra):
+        return quiet_run(settings_for("schedule.duration=300", "explorer.model_batch=7", "transfer=none",
+                                      "explorer.model_class=models_of_our_own.WrappedKNN", *extra))
+
+    coarse, fine = rows("schedule.eval_every=60"), rows("schedule.eval_every=20")
+    assert [r for r in fine if r["time"] % 60 == 0] == coarse
+    one_by_one = quiet_run(settings_for("schedule.duration=300", "schedule.eval_every=60", "transfer=none",
+                                        "explorer.model_class=models_of_our_own.WrappedKNN"))
+    assert one_by_one[-1]["mean_error"] != coarse[-1]["mean_error"]  # the batch changed the exploration
+
+
+@pytest.mark.parametrize("model, message", [
+    ("WrongShape", "explorer.model_class=models_of_our_own.WrongShape: predict returned shape (1, 1) "
+     "for 1 positions; it must return one row of 2 joint angles per position"),
+    ("Fails", "explorer.model_class=models_of_our_own.Fails: partial_fit failed: ValueError at "
+     "models_of_our_own.py:"),
+])
+def test_a_model_class_that_fails_in_the_run_ends_it_in_one_sentence(settings_for, model, message):
+    from kt.config import ConfigError
+
+    with pytest.raises(ConfigError) as raised:
+        run(settings_for(*OWN_MODEL, f"explorer.model_class=models_of_our_own.{model}"))
+    assert str(raised.value).startswith(message), str(raised.value)
+    if model == "Fails":
+        assert str(raised.value).endswith(": no room for these samples")
+
+
+def test_options_of_kts_model_under_a_model_of_ones_own_are_warned_of(settings_for, caplog):
+    """k, weights and the remedies act on kt's nearest-neighbour model; model_batch on a model of
+    one's own. Each is named where it does nothing, and left out of the recorded settings."""
+    mine = settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine", "explorer.k=5",
+                        "transfer.weight=0.5")
+    said = mine.ineffective_options()
+    assert any(s.startswith("explorer.k=5 has no effect with explorer.model_class=models_of_our_own.Affine")
+               for s in said), said
+    assert any(s.startswith("transfer.weight=0.5 has no effect with explorer.model_class=") for s in said), said
+    assert "explorer.k" not in mine.science() and mine.science()["explorer.model_class"] == "models_of_our_own.Affine"
+    assert mine.run_label == "lpa@90"  # no w=0.5: the weight does nothing here
+    knn = settings_for(*OWN_MODEL, "explorer.model_batch=4")
+    assert knn.ineffective_options() == ["explorer.model_batch=4 has no effect with kt's nearest-neighbour "
+                                         "model (it is for a model of one's own, explorer.model_class)"]
+    assert "explorer.model_class" not in settings_for(*OWN_MODEL).science()

@@ -868,3 +868,42 @@ def test_the_best_threshold_claim_says_how_far_0005_m_is_from_the_best(tmp_path)
     checked = claims(load_all([tmp_path]))
     assert checked["l"].verdict == report.NOT_REPRODUCED
     assert "at 960 s: 0.01 m (0.454; 0.005 m -0.050 ± 0.000 s.e. (n=4))" in checked["l"].measured, checked["l"]
+
+
+def test_runs_of_a_model_of_ones_own_are_kept_apart_from_kts_model(tmp_path):
+    """A run with kt's nearest-neighbour model records no explorer.model_class (its results.json
+    is as before the key existed), so beside runs that record one the key was compared among the
+    latter alone and both models' curves became one. The missing key now reads as null."""
+    from kt.config import preset_settings
+
+    def record(root, change, drop=()):
+        for results in root.rglob("results.csv"):
+            rows = load_all([results])
+            label = rows["label"].iloc[0]
+            science = {**preset_settings(rows["experiment"].iloc[0])[label], **change}
+            for key in drop:
+                science.pop(key)
+            write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
+                          config_hash="test", meta={"settings": science})
+
+    write_fig3(tmp_path / "paper")
+    record(tmp_path / "paper", {})
+    write_fig3(tmp_path / "mine", lpa_lift_180=0.01)
+    record(tmp_path / "mine", {"explorer.model_class": "mymodels.Affine"}, drop=("explorer.k", "explorer.weights"))
+    frame, notes = report.prepare(load_all([tmp_path]))
+    assert {"lpa@180", "lpa@180 explorer.model_class=mymodels.Affine", "scratch",
+            "scratch explorer.model_class=mymodels.Affine"} <= set(frame["label"])
+    paper = claims(load_all([tmp_path / "paper"]))
+    assert {k: c.measured for k, c in claims(load_all([tmp_path])).items()} == \
+        {k: c.measured for k, c in paper.items()}
+    # Outside a preset: one custom experiment holding both models' runs.
+    for label, model in (("scratch", None), ("scratch", "mymodels.Affine")):
+        root = tmp_path / "custom" / str(model)
+        write_condition(root, "custom", label, scratch_rate, seeds=range(2))
+        for results in root.rglob("results.csv"):
+            rows = load_all([results])
+            science = {"explorer.k": 3} if model is None else {"explorer.model_class": model}
+            write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
+                          config_hash="test", meta={"settings": science})
+    frame, notes = report.prepare(load_all([tmp_path / "custom"]))
+    assert set(frame["label"]) == {"scratch explorer.model_class=null", "scratch explorer.model_class=mymodels.Affine"}

@@ -15,3 +15,10 @@ goal_cell: 0.02
 rate: 1.0
 # Random commands before goal babbling starts (an empty model cannot predict).
 motor_babbling: 10
+# An inverse model of one's own instead of k-NN (README, "An inverse model of your own"): the
+# import path of its class (predict(x), partial_fit(q, x)); null is kt's nearest-neighbour model.
+model_class: null
+# Its keyword arguments (++explorer.model_params.NAME=VALUE on the command line).
+model_params: {}
+# Goals it predicts before it learns from their samples (1: it learns every sample as it comes).
+model_batch: 1
