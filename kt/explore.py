@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from kt import kdtree
-from kt.models import OWN, NearestNeighbourInverse, weighted_commands
+from kt.models import OWN, NearestNeighbourInverse, insert_many, weighted_commands
 from kt.robots import PlanarArm, grid_per_joint, planar_forward_one
 
 GOAL_REGIONS = ("box", "workspace")
@@ -324,13 +324,16 @@ class GoalBabbling:
         """Goal babbling with a model other than kt's compiled one: predict a batch of goals,
         execute, store the samples as the batch's steps come, and call ``update(block)`` after
         its last step. An evaluation inside a batch then changes nothing."""
+        model = self.model
         while n_steps > 0:
             if self._batch is None or self._batch.left == 0:
                 goals = self.region.goals(self.goal_stream.take(batch))
                 q = np.clip(predictor.predict(goals) + self.noise_stream.take(batch) * sigma, lower, upper)
                 self._batch = _Block(q, self.arm.forward(q))
             steps = min(n_steps, self._batch.left)
-            self.model.partial_fit(*self._batch.take(steps), group=OWN)
+            q, x = self._batch.take(steps)  # finite, of the model's shapes: stored unchecked
+            model.reserve(steps)
+            insert_many(model.q_, model.tree_, model.group_, model.active_, q, x, OWN)
             self.n_own += steps
             n_steps -= steps
             if self._batch.left == 0:
