@@ -172,10 +172,15 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     """Remove what Hydra wrote into a run directory for a run that never started (a bad value)."""
     if (output_dir / RESULTS_NAME).exists():
         return
-    shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
+    before = _BEFORE_RUN if _BEFORE_RUN.get("dir") == output_dir.absolute() else {}
+    if not before.get("record"):  # a record there before kt-run is someone's: left alone
+        shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
-    if log_file.is_file():
+    size = before.get("logs", {}).get(log_file.name)
+    if log_file.is_file() and size is None:
         log_file.unlink()
+    elif log_file.is_file() and log_file.stat().st_size > size:  # only this run's lines go
+        os.truncate(log_file, size)
     for folder in (output_dir, *_MADE_FOR_RUN):  # only while nothing else is there
         try:
             folder.rmdir()
@@ -557,6 +562,9 @@ def _unknown_key(schema, key: str) -> str | None:
 
 
 _MADE_FOR_RUN: list[Path] = []  # the run directory's parents that did not exist before kt-run
+# The run directory given as hydra.run.dir as it was before kt-run: its absolute path ("dir"),
+# whether it held a .hydra record ("record"), and the sizes of its log files ("logs").
+_BEFORE_RUN: dict = {}
 
 
 def _check_output_dir(args: list[str]) -> str | None:
@@ -574,6 +582,9 @@ def _check_output_dir(args: list[str]) -> str | None:
         made = [p for p in (path, *path.parents) if not p.exists()]  # to take away again
         if key == "hydra.run.dir":
             _MADE_FOR_RUN[:] = [p.absolute() for p in made[1:]]
+            _BEFORE_RUN.clear()
+            _BEFORE_RUN.update(dir=path.absolute(), record=(path / ".hydra").exists(),
+                               logs={p.name: p.stat().st_size for p in path.glob("*.log")} if path.is_dir() else {})
         try:
             path.mkdir(parents=True, exist_ok=True)
         except OSError as error:
@@ -584,6 +595,8 @@ def _check_output_dir(args: list[str]) -> str | None:
                     folder.rmdir()
                 except OSError:
                     break
+        if not made and not os.access(path, os.W_OK | os.X_OK):  # a colleague's sweep, say
+            return f"{key}={value!r} is not allowed: this user cannot write into it ({path})"
     return None
 
 
@@ -595,8 +608,8 @@ def _check_single_preset(args: list[str]) -> str | None:
     """One sentence if a preset is named without -m and without a condition: its sweep would not
     run, and the one job of the groups as composed would be tagged with the preset's name (and
     drawn in its figure: ``experiment=fig3a`` alone is an LPA run in the PA figure)."""
-    if any(a in _NO_SINGLE_JOB or a.startswith("condition=") or a.lower() == "hydra.mode=multirun"
-           for a in args):
+    if any(a in _NO_SINGLE_JOB or a.lower() == "hydra.mode=multirun"
+           or (a.startswith("condition=") and a.split("=", 1)[1] not in ("", "null")) for a in args):
         return None  # a sweep, one condition, or no job at all (help, the composed config)
     from importlib.resources import files
 

@@ -29,6 +29,8 @@ MAX_EVALUATIONS = 1_000_000  # rows of one results.csv
 MAX_SAMPLES = 100_000_000  # samples one run may store: about 8 GB of model arrays
 MAX_K = 1000  # neighbours the inverse model averages; the evaluation keeps k per test point
 MAX_NEIGHBOURS = 50_000_000  # test points x explorer.k the evaluation keeps: about 0.8 GB
+MAX_LENGTH = 1e4  # metres a link may have: far beyond any arm, short of float overflow in the maps
+MAX_ANGLE = 1e4  # radians a joint limit may lie from zero (degrees typed as radians still run, warned)
 MAX_LINKS = 13  # the goal region and the test points come from a joint grid of at most
 # kt.robots.GRID_POINTS positions: 3 values per joint up to 13 joints, 2 (the limits alone) beyond
 
@@ -122,6 +124,8 @@ class ArmConfig:
                f"the joints, too coarse beyond {MAX_LINKS} joints)")
         for i, length in enumerate(self.lengths):
             _positive(f"{key}.lengths[{i}]", length)
+            _check(length <= MAX_LENGTH, f"{key}.lengths[{i}]", length,
+                   f"a link is at most {MAX_LENGTH:g} m long (lengths are metres)")
         _check(len(self.joint_limits) == len(self.lengths), f"{key}.joint_limits", self.joint_limits,
                f"give one [lower, upper] pair per link: {key}.lengths={list(self.lengths)} has "
                f"{len(self.lengths)} link(s)")
@@ -129,6 +133,8 @@ class ArmConfig:
             numbers = isinstance(pair, (list, tuple)) and len(pair) == 2 and all(map(_is_number, pair))
             _check(numbers and pair[0] < pair[1], f"{key}.joint_limits[{i}]", pair,
                    "it must be [lower, upper] radians with lower < upper")
+            _check(max(abs(pair[0]), abs(pair[1])) <= MAX_ANGLE, f"{key}.joint_limits[{i}]", pair,
+                   f"joint limits are radians, at most {MAX_ANGLE:g} from zero")
         self.joint_limits = [[float(v) for v in pair] for pair in self.joint_limits]
 
     def arm(self) -> PlanarArm:
@@ -391,7 +397,9 @@ class Settings:
 
     def validate(self) -> "Settings":
         _normalise(self)
-        _check(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "it must be an integer >= 0")
+        _check(isinstance(self.seed, int) and 0 <= self.seed < 2**63, "seed", self.seed,
+               "it must be an integer from 0 to 2**63 - 1 (results.csv and kt-plot keep it as a "
+               "64-bit integer)")
         _check(self.label != "scratch" or self.transfer.method == "none", "label", self.label,
                f"scratch names the runs without transfer, the reference kt-plot compares every "
                f"transfer with, and this run has transfer={self.transfer.method}")

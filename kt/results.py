@@ -151,8 +151,11 @@ def read_results(path) -> pd.DataFrame:
     data = path.read_bytes()  # read once: parsed here, checked whole in _check_whole
     record = read_record(path.parent)
     try:
+        # Only an empty cell is missing: a run labelled NA, nan or None keeps its label (pandas
+        # reads those words as missing by default, and the file then looked damaged).
         frame = pd.read_csv(
-            io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str, "experiment": str}
+            io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str, "experiment": str},
+            keep_default_na=False, na_values=[""],
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None

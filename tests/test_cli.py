@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from kt.results import META_NAME, RESULTS_NAME, write_results
+from kt.results import META_NAME, RESULTS_NAME, load_all, write_results
 
 SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
 WORKERS = max(2, (os.cpu_count() or 2) + 1)
@@ -655,6 +655,29 @@ def test_an_inverse_model_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
         "kt-run: error: explorer.model_class=models_of_our_own.WrongShape: predict returned shape "
         "(1, 1) for 1 positions; it must return one row of 2 joint angles per position"]
     assert not (tmp_path / "wrong" / "run" / "results.csv").exists()
+
+
+def test_a_refused_run_leaves_what_was_there_and_odd_labels_resume(tmp_path):
+    """A bad value removed a .hydra record and a log file that were in the run folder before
+    kt-run (not its own); condition=null passed the check for a preset without -m; a run labelled
+    NA was read back as unlabelled, so every rerun ran it again and kt-plot skipped it."""
+    (tmp_path / "a" / "run" / ".hydra").mkdir(parents=True)
+    (tmp_path / "a" / "run" / ".hydra" / "config.yaml").write_text("x\n")
+    (tmp_path / "a" / "run" / "kt-run.log").write_text("an earlier log\n")
+    (tmp_path / "b").mkdir()
+    (tmp_path / "c").mkdir()
+    refused, preset, first, again = run_driver([
+        (tmp_path / "a", ("seed=-1", *SMALL)),
+        (tmp_path / "b", ("experiment=fig3a", "condition=null", *SMALL)),
+        (tmp_path / "c", ("label=NA", *SMALL)),
+        (tmp_path / "c", ("label=NA", *SMALL))])
+    assert refused.returncode == 2
+    assert (tmp_path / "a" / "run" / ".hydra" / "config.yaml").read_text() == "x\n"
+    assert (tmp_path / "a" / "run" / "kt-run.log").read_text() == "an earlier log\n"
+    assert preset.returncode == 2 and "experiment=fig3a is not allowed without -m" in output_lines(preset)[0]
+    assert first.returncode == 0 and again.returncode == 0
+    assert "already complete, skipped" in again.stdout + again.stderr
+    assert set(load_all([tmp_path / "c"])["label"]) == {"NA"}
 
 
 def test_a_preset_without_m_is_allowed_when_no_job_or_a_sweep_runs(tmp_path):

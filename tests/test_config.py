@@ -218,7 +218,13 @@ BAD_VALUES = [
     ("robot.target.joint_limits=[[0.4,2.9]]", "robot.target.joint_limits=", "one .* pair per link"),
     ("robot.source.lengths=[0.5,0.5,0.5]", "robot.source.joint_limits=", "one .* pair per link"),
     ("robot.name=", "robot.name=''", "non-empty name"),
-    ("seed=-1", "seed=-1", ">= 0"),
+    ("seed=-1", "seed=-1", "from 0 to 2\\*\\*63 - 1"),
+    # kt-plot read seeds of 2**63 and above as floats: 10**20 and 10**20 + 1 were one seed
+    ("seed=100000000000000000000", "seed=100000000000000000000", "from 0 to 2\\*\\*63 - 1"),
+    # lengths and limits of 1e160 ended in NaN tracebacks inside the map fit
+    ("robot.target.lengths=[0.7,1e160]", "robot.target.lengths[1]=1e+160", "at most 10000 m"),
+    ("robot.target.joint_limits=[[0,1],[1,1e160]]", "robot.target.joint_limits[1]=[1, 1e+160]",
+     "radians, at most 10000 from zero"),
     ("label=scratch", "label='scratch'", "runs without transfer.*transfer=lpa"),
     ("evaluation.spacing=0", "evaluation.spacing=0.0", "positive"),
     ("evaluation.tolerance=-0.01", "evaluation.tolerance=-0.01", "positive"),
