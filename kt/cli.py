@@ -277,6 +277,10 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     results = output_dir / RESULTS_NAME
     suspect, damage = None, None  # a damaged results.csv's bytes, or those of one taken for this
     # job's interrupted write; and what is wrong with the first
+    if results.exists() and not os.access(results, os.R_OK):
+        _fail(f"{results} cannot be read by this user, so kt-run cannot tell whose results it "
+              "holds; refusing to overwrite it (fix its permissions, or choose another "
+              "hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
     if results.exists():
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
@@ -386,6 +390,10 @@ def _check_overrides(args: list[str]) -> str | None:
     multirun = _multirun(args)
     for override in overrides:
         key = override.key_or_group
+        if ("/" in key and override.type.name == "CHANGE" and not override.is_sweep_override()
+                and override.value() is None):  # hydra/launcher=null: Hydra's traceback otherwise
+            return (f"{key}=null is not allowed: a config group takes one of its configs (leave "
+                    f"{key} out for its default)")
         if override.package is not None or key.startswith("hydra") or override.type.name == "DEL":
             continue
         if override.is_sweep_override() and not multirun:
@@ -408,7 +416,11 @@ def _check_overrides(args: list[str]) -> str | None:
             if key in CONFIG_GROUPS:
                 options = sorted(set(config_options(key)).union(
                     p.stem for folder in extra for p in (folder / key).glob("*.yaml")))
-                if value is not None and value not in options:
+                if value is None:  # Hydra: "Config group override must be a string", a traceback
+                    without = " (leave it out to run without a preset)" if key == "experiment" else ""
+                    return (f"{key}=null is not allowed: a config group takes one of its configs "
+                            f"({', '.join(options)}){without}")
+                if value not in options:
                     return f"{key}={value!r} is not allowed: valid {key} configs: {', '.join(options)}"
                 continue
             try:

@@ -30,6 +30,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -462,9 +463,12 @@ def main(argv=None) -> int:
     written, failed = [], 0
     for stem, build in figure_jobs(frame, args.all_task_spaces):
         try:
-            figure = build()
-            if figure is not None:
-                written += [p.name for p in save_figure(figure, out / "figures", stem, inputs)]
+            # Labels and names are the user's text: a '$' in one is a dollar, not mathtext
+            # ('$x^$' failed the whole figure with a parse error).
+            with rc_context({"text.parse_math": False}):
+                figure = build()
+                if figure is not None:
+                    written += [p.name for p in save_figure(figure, out / "figures", stem, inputs)]
         except _Refused as error:
             _say(f"error: {error}")
             return 2

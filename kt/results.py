@@ -148,7 +148,10 @@ def read_results(path) -> pd.DataFrame:
     path = Path(path)
     if not path.is_file():
         raise ResultsError(f"{path}: no such results file")
-    data = path.read_bytes()  # read once: parsed here, checked whole in _check_whole
+    try:
+        data = path.read_bytes()  # read once: parsed here, checked whole in _check_whole
+    except OSError as error:  # no read permission, say
+        raise ResultsError(f"{path}: cannot be read ({error.strerror})") from None
     record = read_record(path.parent)
     try:
         # Only an empty cell is missing: a run labelled NA, nan or None keeps its label (pandas
@@ -230,7 +233,10 @@ def _walk(directory: Path) -> list[Path]:
     """Every ``results.csv`` under ``directory``, through symlinked folders too (a folder of links
     to the sweeps one compares; rglob does not follow them), each real folder once."""
     found, seen = [], set()
-    for root, folders, names in os.walk(directory, followlinks=True):
+    def unreadable(error: OSError) -> None:  # os.walk would pass over it in silence
+        warnings.warn(f"skipping {error.filename}: cannot read the folder ({error.strerror})", stacklevel=3)
+
+    for root, folders, names in os.walk(directory, onerror=unreadable, followlinks=True):
         real = os.path.realpath(root)
         if real in seen:  # a link back up the tree, or two links to one folder
             folders[:] = []

@@ -67,7 +67,11 @@ BAD = [
     Bad(("experiment=nonexistent",), "experiment", "nonexistent", "valid",
         ("fig3a", "fig3b", "fig4", "fig5")),
     Bad(("explorer=nonexistent",), "explorer", "nonexistent", "valid", ("goal_babbling",)),
-    Bad(("seed=-1",), "seed", "-1", ">= 0"),
+    Bad(("seed=-1",), "seed", "-1", "from 0 to"),
+    # A group set to null was Hydra's "Config group override must be a string" traceback.
+    Bad(("transfer=null",), "transfer", "null", "one of its configs", ("lpa", "none", "pa")),
+    Bad(("experiment=null",), "experiment", "null", "one of its configs", ("leave it out",)),
+    Bad(("hydra/launcher=null",), "hydra/launcher", "null", "one of its configs"),
     Bad(("explorer.goal_region=sphere",), "explorer.goal_region", "sphere", "valid",
         ("box", "workspace")),
     Bad(("transfer.c_min=0",), "transfer.c_min", "0", "positive"),
@@ -688,3 +692,17 @@ def test_a_preset_without_m_is_allowed_when_no_job_or_a_sweep_runs(tmp_path):
         assert result.returncode == 0, result.stdout + result.stderr
         assert "not allowed without -m" not in result.stdout + result.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_a_folder_this_user_cannot_write_into_is_one_sentence(tmp_path, monkeypatch):
+    """Resuming a colleague's sweep ended in a PermissionError traceback from Hydra's
+    multirun.yaml: an existing folder could be 'made', so the check passed. (Tests run as root,
+    who may write anywhere: os.access stands in for another user's view.)"""
+    from kt import cli
+
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    monkeypatch.setattr(cli.os, "access", lambda path, mode: Path(path) != theirs)
+    assert cli._check_output_dir([f"hydra.sweep.dir={theirs}"]) == (
+        f"hydra.sweep.dir={str(theirs)!r} is not allowed: this user cannot write into it ({theirs})")
+    assert cli._check_output_dir([f"hydra.sweep.dir={tmp_path / 'mine'}"]) is None

@@ -907,3 +907,47 @@ def test_runs_of_a_model_of_ones_own_are_kept_apart_from_kts_model(tmp_path):
                           config_hash="test", meta={"settings": science})
     frame, notes = report.prepare(load_all([tmp_path / "custom"]))
     assert set(frame["label"]) == {"scratch explorer.model_class=null", "scratch explorer.model_class=mymodels.Affine"}
+
+
+def test_files_and_folders_this_user_cannot_read_are_named_and_skipped(tmp_path, monkeypatch):
+    """An unreadable results.csv ended kt-plot in a PermissionError traceback, and an unreadable
+    folder was passed over in silence (os.walk drops the error). Tests run as root, who reads
+    everything: the two calls are made to fail as for another user."""
+    import os
+    from pathlib import Path
+
+    for name in ("a", "b", "c"):
+        write_condition(tmp_path / name, "custom", "scratch", scratch_rate, seeds=range(1))
+    locked_file = next((tmp_path / "b").rglob("results.csv"))
+    locked_folder = tmp_path / "c"
+    read_bytes, scandir = Path.read_bytes, os.scandir
+
+    def no_read(self):
+        if self == locked_file:
+            raise PermissionError(13, "Permission denied", str(self))
+        return read_bytes(self)
+
+    def no_list(path="."):
+        if Path(path) == locked_folder:
+            raise PermissionError(13, "Permission denied", str(path))
+        return scandir(path)
+
+    monkeypatch.setattr(Path, "read_bytes", no_read)
+    monkeypatch.setattr(os, "scandir", no_list)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        frame = load_all([tmp_path])
+    said = [str(w.message) for w in caught]
+    assert len(frame["source_file"].unique()) == 1
+    assert f"skipping {locked_file}: cannot be read (Permission denied)" in said, said
+    assert f"skipping {locked_folder}: cannot read the folder (Permission denied)" in said, said
+
+
+def test_a_dollar_in_a_label_is_text_not_mathtext(tmp_path):
+    """A label such as '$x^$' failed its figure with matplotlib's mathtext parse error."""
+    write_condition(tmp_path / "runs", "custom", "$x^$", scratch_rate, seeds=range(2))
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
+    assert "could not draw" not in err.getvalue(), err.getvalue()
+    assert (tmp_path / "out" / "figures" / "custom_two_link.png").is_file()
