@@ -404,6 +404,9 @@ def _check_overrides(args: list[str]) -> str | None:
             unknown = _unknown_key(schema, key)
             if unknown:
                 return unknown
+        plain_parameter = _plain_parameter_override(override, extra)
+        if plain_parameter:
+            return plain_parameter
         if override.type.name != "CHANGE":
             continue
         if override.is_choice_sweep():
@@ -430,6 +433,35 @@ def _check_overrides(args: list[str]) -> str | None:
             except (ConfigKeyError, ConfigAttributeError):
                 continue  # inside a free mapping (conditions.*): Hydra decides
     return None
+
+
+_PARAMETER_MAPS = {"explorer.model_params": "explorer", "transfer.map_params": "transfer"}
+
+
+def _plain_parameter_override(override, extra: list[Path]) -> str | None:
+    """One sentence for ``explorer.model_params.NAME=VALUE`` (or ``transfer.map_params``) without
+    ``++`` where no config of the group lists NAME: Hydra refuses to add the key with a
+    multi-line "Key 'NAME' is not in struct" error."""
+    from importlib.resources import files
+
+    from omegaconf import OmegaConf
+
+    parent, _, name = override.key_or_group.rpartition(".")
+    if parent not in _PARAMETER_MAPS or not name or override.input_line.startswith("+"):
+        return None
+    group = _PARAMETER_MAPS[parent]
+    folders = [Path(str(files("kt.conf") / group)), *(folder / group for folder in extra)]
+    for path in (p for folder in folders if folder.is_dir() for p in folder.glob("*.yaml")):
+        try:
+            listed = OmegaConf.load(str(path)).get(parent.split(".")[1]) or {}
+        except Exception:  # noqa: BLE001 - a broken file is _check_config_files' to name
+            continue
+        if isinstance(listed, dict) or OmegaConf.is_dict(listed):
+            if name in listed:
+                return None  # a config lists it: a plain override may change it there
+    line = override.input_line
+    return (f"{line} is not allowed: {parent} holds the keyword arguments of a class of one's own, "
+            f"and a plain override changes only one a config lists; add it with ++{line}")
 
 
 def _multirun(args: list[str]) -> bool:

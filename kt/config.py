@@ -13,7 +13,7 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 from kt.robots import PlanarArm, RobotPair
 
@@ -80,6 +80,8 @@ def _normalise(node: Any, key: str = "") -> None:
             kind = next(a for a in typing.get_args(kind) if a is not type(None))
         if value is None and optional:
             continue
+        if f.name in ("model_class", "map_class") and isinstance(value, type):  # the class itself
+            value = f"{value.__module__}.{value.__qualname__}"
         if dataclasses.is_dataclass(kind):
             if isinstance(value, typing.Mapping):
                 try:
@@ -200,10 +202,10 @@ class ExplorerConfig:
                  "it must be an integer >= 1 (an empty model needs a first random command)")
         _integer("explorer.model_batch", self.model_batch, 1,
                  "it must be an integer >= 1 (goals predicted before the model learns from them)")
-        if self.model_class is None:
-            _check(not self.model_params, "explorer.model_params", self.model_params,
-                   "they are the keyword arguments of explorer.model_class, which is not set")
-        else:
+        _check(isinstance(self.model_params, Mapping), "explorer.model_params", self.model_params,
+               "it must be a mapping of keyword arguments ({} for none)")
+        if self.model_class is not None:  # without one, model_params are warned of (_no_effect):
+            # a sweep over explorer.model_class=null,mymodels.Mine shares them with kt's model
             self._model_class()  # its parameters: check_model_params, which knows the robot
 
     def check_model_params(self, arm: PlanarArm) -> None:
@@ -506,8 +508,8 @@ class Settings:
                                with_ + f"explorer.model_class={e.model_class} (they act on kt's "
                                "nearest-neighbour model, which that class replaces)"))
         if e.model_class is None:
-            groups.append((["explorer.model_batch"], with_ + "kt's nearest-neighbour model (it is "
-                           "for a model of one's own, explorer.model_class)"))
+            groups.append((["explorer.model_batch", "explorer.model_params"], with_ + "kt's "
+                           "nearest-neighbour model (for a model of one's own, explorer.model_class)"))
         else:
             groups.append((["explorer.k", "explorer.weights"], with_ + f"explorer.model_class="
                            f"{e.model_class} (they are kt's nearest-neighbour model's; a model of "
@@ -532,6 +534,13 @@ class Settings:
                 said.append(sentence.format(options=", ".join(changed),
                                             verb="has" if len(changed) == 1 else "have"))
         samples = self.explorer.samples_by(self.schedule.duration)
+        e = self.explorer
+        steps = samples - e.motor_babbling  # goal-babbling steps
+        if e.model_class is not None and e.model_batch > steps > 0:
+            said.append(f"explorer.model_batch={e.model_batch} is more than the run's {steps} "
+                        f"goal-babbling steps: {e.model_class} never learns from its own "
+                        f"goal-babbling samples, only from the {e.motor_babbling} motor-babbling "
+                        "ones (and any transferred)")
         if self.explorer.motor_babbling >= samples:
             said.append(f"explorer.motor_babbling={self.explorer.motor_babbling} covers the whole run "
                         f"({samples} samples): every command is random, none comes from goal babbling")

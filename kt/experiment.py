@@ -53,9 +53,16 @@ class TransferOutcome:
 def own_inverse_model(cfg, arm, rng: np.random.Generator) -> OwnInverse:
     """The inverse model of one's own that ``explorer.model_class`` names, made for ``arm`` with
     ``explorer.model_params`` (and a ``random_state`` drawn from ``rng`` if it takes one)."""
+    import random
+
     cls = cfg._model_class()
-    arguments = cfg.model_arguments(cls, arm, random_state=int(rng.integers(2**31 - 1)))
-    return OwnInverse(cls(**arguments), cfg.model_class, arm.n_joints)
+    seed = int(rng.integers(2**31 - 1))
+    # A class that draws from numpy's or Python's global generator instead of its random_state
+    # still gives the same rows for the same seed in any process.
+    np.random.seed(seed)
+    random.seed(seed)
+    return OwnInverse(cls(**cfg.model_arguments(cls, arm, random_state=seed)), cfg.model_class,
+                      arm.n_joints)
 
 
 def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarray,

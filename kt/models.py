@@ -314,12 +314,18 @@ class OwnInverse:
         from kt.config import ConfigError
 
         try:
-            q = np.asarray(self.instance.predict(x), dtype=float)
+            q = self.instance.predict(x)
         except Exception as error:  # noqa: BLE001
             raise self._failed("predict", error) from None
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError) as error:  # strings, a ragged list
+            raise ConfigError(f"explorer.model_class={self.name}: predict returned {type(q).__name__} "
+                              f"that is not an array of numbers ({error})") from None
         if q.shape != (len(x), self.n_joints):
+            positions = f"{len(x)} position{'' if len(x) == 1 else 's'}"
             raise ConfigError(f"explorer.model_class={self.name}: predict returned shape {q.shape} "
-                              f"for {len(x)} positions; it must return one row of {self.n_joints} "
+                              f"for {positions}; it must return one row of {self.n_joints} "
                               "joint angles per position")
         if not np.isfinite(q).all():
             bad = int((~np.isfinite(q).all(axis=1)).sum())

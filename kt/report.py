@@ -197,16 +197,19 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
                for p in parsed.values()):
             keys -= SAME_CURVE_KEYS
         keys = sorted(keys)
+        # Keys that differ among the files that recorded them; beside a preset, also the keys
+        # whose value differs from the preset's own (a key the preset has no value for, such as
+        # explorer.model_batch or a workspace run's goal_cell, is compared among the files).
+        differing = [key for key in keys if (preset is None or key not in preset)
+                     and len({json.dumps(p[key], sort_keys=True) for p in parsed.values() if key in p}) > 1]
         if preset is not None:  # a paper preset's condition: what differs from the preset's own
-            differing = sorted({key for key in keys if key in preset
-                                for p in parsed.values() if key in p and p[key] != preset[key]})
-        else:
-            differing = [key for key in keys
-                         if len({json.dumps(p[key], sort_keys=True) for p in parsed.values() if key in p}) > 1]
+            differing = sorted(set(differing) | {key for key in keys if key in preset
+                                                 for p in parsed.values() if key in p and p[key] != preset[key]})
         if not differing:
             continue
         for source, settings in parsed.items():
-            shown = [key for key in differing if key in settings and (preset is None or settings[key] != preset[key])]
+            shown = [key for key in differing if key in settings
+                     and (preset is None or key not in preset or settings[key] != preset[key])]
             renamed[source] = " ".join([label] + [f"{key}={_setting(settings[key])}" for key in shown])
         new = sorted(set(renamed[source] for source in parsed), key=_natural)
         if preset is not None:

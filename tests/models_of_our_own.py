@@ -79,3 +79,15 @@ class NeedsWidth:
 
 
 NOT_A_CLASS = 3
+
+
+class Words(Affine):
+    def predict(self, x):
+        return [["up", "down"]] * len(x)
+
+
+class GlobalNoise(Affine):
+    """Draws from numpy's global generator, not from a random_state."""
+
+    def predict(self, x):
+        return super().predict(x) + np.random.normal(0.0, 0.01, (len(x), self.d))

@@ -72,6 +72,9 @@ BAD = [
     Bad(("transfer=null",), "transfer", "null", "one of its configs", ("lpa", "none", "pa")),
     Bad(("experiment=null",), "experiment", "null", "one of its configs", ("leave it out",)),
     Bad(("hydra/launcher=null",), "hydra/launcher", "null", "one of its configs"),
+    # Hydra: "Key 'ridge' is not in struct", a multi-line error with exit 1
+    Bad(("explorer.model_params.ridge=5",), "explorer.model_params.ridge", "5",
+        r"add it with \+\+explorer.model_params.ridge=5"),
     Bad(("explorer.goal_region=sphere",), "explorer.goal_region", "sphere", "valid",
         ("box", "workspace")),
     Bad(("transfer.c_min=0",), "transfer.c_min", "0", "positive"),
@@ -657,7 +660,7 @@ def test_an_inverse_model_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
     wrong = kt_run(tmp_path / "wrong", "explorer.model_class=models_of_our_own.WrongShape", *SMALL, env=env)
     assert wrong.returncode == 2 and output_lines(wrong) == [
         "kt-run: error: explorer.model_class=models_of_our_own.WrongShape: predict returned shape "
-        "(1, 1) for 1 positions; it must return one row of 2 joint angles per position"]
+        "(1, 1) for 1 position; it must return one row of 2 joint angles per position"]
     assert not (tmp_path / "wrong" / "run" / "results.csv").exists()
 
 

@@ -692,9 +692,6 @@ def test_a_map_class_of_ones_own_runs_as_kts_would(settings_for):
     (("explorer.model_class=Affine",),
      "explorer.model_class='Affine' is not allowed: 'Affine' is not an import path of a class (give "
      "package.module.Class"),
-    (("+explorer.model_params.ridge=2",),
-     "explorer.model_params={'ridge': 2} is not allowed: they are the keyword arguments of "
-     "explorer.model_class, which is not set"),
     (("explorer.model_class=models_of_our_own.NeedsWidth",),
      "explorer.model_params={} is not allowed: models_of_our_own.NeedsWidth(**model_params) failed: "
      "TypeError"),
@@ -823,9 +820,11 @@ def test_a_model_of_ones_own_decides_the_curve(settings_for):
     ridged = quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine",
                                     "+explorer.model_params.ridge=1e6"))
     assert ridged[-1]["mean_error"] != affine[-1]["mean_error"]
-    seeded = [quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Seeded",
-                                     "transfer=none", f"seed={seed}")) for seed in (0, 0, 1)]
-    assert seeded[0] == seeded[1] and seeded[0][-1]["mean_error"] != seeded[2][-1]["mean_error"]
+    for model in ("Seeded", "GlobalNoise"):  # its random_state, or numpy's global generator
+        np.random.seed(12345 + len(model))  # whatever state the process is in before the run
+        seeded = [quiet_run(settings_for(*OWN_MODEL, f"explorer.model_class=models_of_our_own.{model}",
+                                         "transfer=none", f"seed={seed}")) for seed in (0, 0, 1)]
+        assert seeded[0] == seeded[1] and seeded[0][-1]["mean_error"] != seeded[2][-1]["mean_error"]
 
 
 def test_a_model_of_ones_own_learns_in_batches_however_the_schedule_cuts_them(settings_for):
@@ -844,7 +843,9 @@ def test_a_model_of_ones_own_learns_in_batches_however_the_schedule_cuts_them(se
 
 @pytest.mark.parametrize("model, message", [
     ("WrongShape", "explorer.model_class=models_of_our_own.WrongShape: predict returned shape (1, 1) "
-     "for 1 positions; it must return one row of 2 joint angles per position"),
+     "for 1 position; it must return one row of 2 joint angles per position"),
+    ("Words", "explorer.model_class=models_of_our_own.Words: predict returned list that is not an "
+     "array of numbers"),
     ("Fails", "explorer.model_class=models_of_our_own.Fails: partial_fit failed: ValueError at "
      "models_of_our_own.py:"),
 ])
@@ -869,7 +870,20 @@ def test_options_of_kts_model_under_a_model_of_ones_own_are_warned_of(settings_f
     assert any(s.startswith("transfer.weight=0.5 has no effect with explorer.model_class=") for s in said), said
     assert "explorer.k" not in mine.science() and mine.science()["explorer.model_class"] == "models_of_our_own.Affine"
     assert mine.run_label == "lpa@90"  # no w=0.5: the weight does nothing here
-    knn = settings_for(*OWN_MODEL, "explorer.model_batch=4")
-    assert knn.ineffective_options() == ["explorer.model_batch=4 has no effect with kt's nearest-neighbour "
-                                         "model (it is for a model of one's own, explorer.model_class)"]
+    # A sweep over explorer.model_class=null,mymodels.Mine shares the class's parameters with
+    # kt's model: its jobs were refused, now they are warned of like any option without effect.
+    knn = settings_for(*OWN_MODEL, "explorer.model_batch=4", "+explorer.model_params.ridge=2")
+    assert knn.ineffective_options() == ["explorer.model_batch=4, explorer.model_params={'ridge': 2} have "
+                                         "no effect with kt's nearest-neighbour model (for a model of "
+                                         "one's own, explorer.model_class)"]
+    big = settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine", "explorer.model_batch=500")
+    assert big.ineffective_options() == [
+        "explorer.model_batch=500 is more than the run's 290 goal-babbling steps: "
+        "models_of_our_own.Affine never learns from its own goal-babbling samples, only from the 10 "
+        "motor-babbling ones (and any transferred)"]
+    from models_of_our_own import Affine  # the class itself, from Python: its import path
+    from kt.config import ConfigError, Settings
+    assert Settings(explorer={"model_class": Affine}).validate().explorer.model_class == "models_of_our_own.Affine"
+    with pytest.raises(ConfigError, match=r"^explorer.model_params=None is not allowed: it must be a mapping"):
+        Settings(explorer={"model_class": Affine, "model_params": None}).validate()
     assert "explorer.model_class" not in settings_for(*OWN_MODEL).science()

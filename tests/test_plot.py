@@ -7,6 +7,7 @@ import io
 import json
 import math
 import re
+import shutil
 import stat
 import warnings
 
@@ -889,10 +890,19 @@ def test_runs_of_a_model_of_ones_own_are_kept_apart_from_kts_model(tmp_path):
     write_fig3(tmp_path / "paper")
     record(tmp_path / "paper", {})
     write_fig3(tmp_path / "mine", lpa_lift_180=0.01)
-    record(tmp_path / "mine", {"explorer.model_class": "mymodels.Affine"}, drop=("explorer.k", "explorer.weights"))
+    mine = {"explorer.model_class": "mymodels.Affine", "explorer.model_batch": 1}
+    record(tmp_path / "mine", mine, drop=("explorer.k", "explorer.weights"))
     frame, notes = report.prepare(load_all([tmp_path]))
     assert {"lpa@180", "lpa@180 explorer.model_class=mymodels.Affine", "scratch",
             "scratch explorer.model_class=mymodels.Affine"} <= set(frame["label"])
+    # A key the preset has no value for (model_batch) was never compared beside a preset: the
+    # two batch sizes were one curve holding one file's rows.
+    write_fig3(tmp_path / "batched", lpa_lift_180=0.02)
+    record(tmp_path / "batched", {**mine, "explorer.model_batch": 64}, drop=("explorer.k", "explorer.weights"))
+    frame, notes = report.prepare(load_all([tmp_path]))
+    assert {"lpa@180", "lpa@180 explorer.model_batch=1 explorer.model_class=mymodels.Affine",
+            "lpa@180 explorer.model_batch=64 explorer.model_class=mymodels.Affine"} <= set(frame["label"])
+    shutil.rmtree(tmp_path / "batched")
     paper = claims(load_all([tmp_path / "paper"]))
     assert {k: c.measured for k, c in claims(load_all([tmp_path])).items()} == \
         {k: c.measured for k, c in paper.items()}
