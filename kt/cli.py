@@ -409,10 +409,16 @@ def _check_overrides(args: list[str]) -> str | None:
             return plain_parameter
         if override.type.name != "CHANGE":
             continue
-        if override.is_choice_sweep():
-            values = list(override.sweep_iterator())
-        elif override.is_sweep_override():
-            continue
+        if override.is_interval_sweep():  # the basic sweeper: "does not support sweep type", a traceback
+            return (f"{override.input_line} is not allowed: interval() sweeps need a sweeper that "
+                    "samples (Optuna's, say); kt-run's takes lists, range() and choice()")
+        if override.is_sweep_override():
+            try:
+                values = list(override.sweep_iterator())
+            except Exception as error:  # noqa: BLE001 - range(0,10,0): Hydra's traceback otherwise
+                return f"{override.input_line} is not allowed: {error}"
+            if not values:
+                return f"{override.input_line} is not allowed: it sweeps over no value, so no job would run"
         else:
             values = [override.value()]
         for value in values:
@@ -494,6 +500,7 @@ def _check_config_files(args: list[str]) -> str | None:
     six-line dump for the second. Files the command does not choose are not read."""
     import yaml
     from omegaconf import OmegaConf
+    from omegaconf.errors import ValidationError
 
     from kt.config import Settings
 
@@ -517,6 +524,13 @@ def _check_config_files(args: list[str]) -> str | None:
                 unknown = _unknown_key(schema, f"{group}.{key}")
                 if unknown:
                     return f"{path}: {unknown}"
+            try:  # a value of the wrong type (duration: abc): Hydra's ValidationError dump
+                OmegaConf.merge(schema[group], content)
+            except ValidationError as error:
+                key = str(getattr(error, "full_key", None) or group)  # schedule.duration
+                inner = key[len(group) + 1:] if key.startswith(f"{group}.") else key
+                value = OmegaConf.select(OmegaConf.create(content), inner, default=None)
+                return f"{path}: {key}={value!r} is not allowed: {str(error).splitlines()[0]}; {hint}"
     return None
 
 

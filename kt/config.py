@@ -31,6 +31,9 @@ MAX_K = 1000  # neighbours the inverse model averages; the evaluation keeps k pe
 MAX_NEIGHBOURS = 50_000_000  # test points x explorer.k the evaluation keeps: about 0.8 GB
 MAX_LENGTH = 1e4  # metres a link may have: far beyond any arm, short of float overflow in the maps
 MAX_ANGLE = 1e4  # radians a joint limit may lie from zero (degrees typed as radians still run, warned)
+MAX_NOISE = 1000.0  # explorer.noise in joint ranges (above 1 already warned of): beyond, overflow
+MIN_CELL = 1e-6  # metres: the finest goal cell and test-point spacing (1e-300 overflowed a cast)
+MAX_RESTARTS = 100  # transfer.n_restarts of LPA's splitting
 MAX_LINKS = 13  # the goal region and the test points come from a joint grid of at most
 # kt.robots.GRID_POINTS positions: 3 values per joint up to 13 joints, 2 (the limits alone) beyond
 
@@ -96,7 +99,7 @@ def _normalise(node: Any, key: str = "") -> None:
                    + (" or None" if optional else ""))
             if kind is float:
                 try:
-                    value = float(value)
+                    value = float(value) + 0.0  # -0.0 is 0.0: one label, one config hash
                 except OverflowError:  # an int beyond any float (10**400)
                     _check(False, name, value, "it must be a finite number")
             elif isinstance(value, numbers.Integral):
@@ -192,11 +195,13 @@ class ExplorerConfig:
         _integer("explorer.k", self.k, 1, k_allowed)
         _check(self.k <= MAX_K, "explorer.k", self.k, k_allowed)
         _check(self.weights in WEIGHTS, "explorer.weights", self.weights, f"valid: {', '.join(WEIGHTS)}")
-        _check(math.isfinite(self.noise) and self.noise >= 0, "explorer.noise", self.noise,
-               "it must be a fraction of the joint range >= 0")
+        _check(math.isfinite(self.noise) and 0 <= self.noise <= MAX_NOISE, "explorer.noise", self.noise,
+               "it must be a fraction of the joint range >= 0 and at most 1000")
         _check(self.goal_region in GOAL_REGIONS, "explorer.goal_region", self.goal_region,
                f"valid: {', '.join(GOAL_REGIONS)}")
         _positive("explorer.goal_cell", self.goal_cell)
+        _check(self.goal_cell >= MIN_CELL, "explorer.goal_cell", self.goal_cell,
+               f"a goal cell is at least {MIN_CELL:g} m (a micrometre) wide")
         _positive("explorer.rate", self.rate)
         _integer("explorer.motor_babbling", self.motor_babbling, 1,
                  "it must be an integer >= 1 (an empty model needs a first random command)")
@@ -296,7 +301,10 @@ class TransferConfig:
         if self.n_min is not None:
             _integer("transfer.n_min", self.n_min, 2, "it must be an integer >= 2 or null (D + 1)")
         _integer("transfer.max_components", self.max_components, 1, "it must be an integer >= 1")
-        _integer("transfer.n_restarts", self.n_restarts, 1, "it must be an integer >= 1")
+        _integer("transfer.n_restarts", self.n_restarts, 1, f"it must be an integer from 1 to {MAX_RESTARTS}")
+        _check(self.n_restarts <= MAX_RESTARTS, "transfer.n_restarts", self.n_restarts,
+               f"it must be an integer from 1 to {MAX_RESTARTS} (each restart fits the splitting "
+               "again: 100000 ran for minutes)")
         _positive("transfer.reg_covar", self.reg_covar)
         _positive("transfer.weight", self.weight)
         if self.weight_decay is not None:
@@ -379,6 +387,8 @@ class EvaluationConfig:
 
     def validate(self) -> None:
         _positive("evaluation.spacing", self.spacing)
+        _check(self.spacing >= MIN_CELL, "evaluation.spacing", self.spacing,
+               f"test-point cells are at least {MIN_CELL:g} m (a micrometre) wide")
         _positive("evaluation.tolerance", self.tolerance)
 
 
@@ -402,6 +412,10 @@ class Settings:
         _check(isinstance(self.seed, int) and 0 <= self.seed < 2**63, "seed", self.seed,
                "it must be an integer from 0 to 2**63 - 1 (results.csv and kt-plot keep it as a "
                "64-bit integer)")
+        _check(self.label is None or (isinstance(self.label, str) and self.label == self.label.strip()
+                                      and self.label != ""), "label", self.label,
+               "a label is a non-empty name without spaces at its ends (kt-plot reads 'scratch ' "
+               "as scratch), or null for the derived one")
         _check(self.label != "scratch" or self.transfer.method == "none", "label", self.label,
                f"scratch names the runs without transfer, the reference kt-plot compares every "
                f"transfer with, and this run has transfer={self.transfer.method}")

@@ -308,7 +308,13 @@ def figure_jobs(frame, all_task_spaces=False) -> list[tuple[str, object]]:
 
 
 def _stem(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+    """A file name for ``name``: other characters become ``_``, and then a short hash of the
+    name keeps names apart that would read alike ('arm/v2' and 'arm v2' both gave arm_v2, and
+    one figure overwrote the other)."""
+    import hashlib
+
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+    return stem if stem == name else f"{stem}_{hashlib.sha1(name.encode()).hexdigest()[:6]}"
 
 
 def _recorded_pairs(frame, robot: str, sides=("source", "target")) -> list:
@@ -443,6 +449,10 @@ def main(argv=None) -> int:
     """``kt-plot [DIR ...] [--out DIR]``; returns the exit code (0 ok, 1 a figure failed, 2 no
     usable data or a refused output)."""
     args = _parser().parse_args(argv)
+    if not args.out.strip() or any(not d.strip() for d in args.dirs):  # Path('') is the current folder
+        _say("error: an empty folder name is not allowed: give --out DIR and each DIR as a path "
+             "(. for the current folder)")
+        return 2
     out = Path(args.out)
     try:
         inputs = {p.resolve() for p in find_results([d for d in args.dirs if Path(d).exists()])}

@@ -709,3 +709,22 @@ def test_a_folder_this_user_cannot_write_into_is_one_sentence(tmp_path, monkeypa
     assert cli._check_output_dir([f"hydra.sweep.dir={theirs}"]) == (
         f"hydra.sweep.dir={str(theirs)!r} is not allowed: this user cannot write into it ({theirs})")
     assert cli._check_output_dir([f"hydra.sweep.dir={tmp_path / 'mine'}"]) is None
+
+
+def test_sweeps_the_basic_sweeper_cannot_run_and_wrong_types_in_a_config_dir_are_one_sentence(tmp_path):
+    """range(0,10,0) and interval() were Hydra tracebacks, range(0) ran no job and exited 0, and a
+    wrong type in a --config-dir file was Hydra's ValidationError dump with exit 1."""
+    (tmp_path / "conf" / "schedule").mkdir(parents=True)
+    (tmp_path / "conf" / "schedule" / "short.yaml").write_text("duration: abc\neval_every: 60\ntransfer_at: 100\n")
+    cases = [(tmp_path, ("-m", "seed=range(0,10,0)")), (tmp_path, ("-m", "seed=interval(0,1)")),
+             (tmp_path, ("-m", "seed=range(0)")),
+             (tmp_path, ("--config-dir", str(tmp_path / "conf"), "schedule=short"))]
+    step, interval, empty, typed = run_driver(cases)
+    for result in (step, interval, empty, typed):
+        assert result.returncode == 2 and len(output_lines(result)) == 1, output_lines(result)
+    assert output_lines(step) == ["kt-run: error: seed=range(0,10,0) is not allowed: range() arg 3 must not be zero"]
+    assert "interval() sweeps need a sweeper that samples" in output_lines(interval)[0]
+    assert output_lines(empty) == ["kt-run: error: seed=range(0) is not allowed: it sweeps over no value, "
+                                   "so no job would run"]
+    assert output_lines(typed)[0].startswith(
+        f"kt-run: error: {tmp_path / 'conf' / 'schedule' / 'short.yaml'}: schedule.duration='abc' is not allowed")

@@ -194,7 +194,7 @@ BAD_VALUES = [
     ("transfer.c_min=0", "transfer.c_min=0.0", "positive"),
     ("transfer.n_min=1", "transfer.n_min=1", ">= 2 or null"),
     ("transfer.max_components=0", "transfer.max_components=0", ">= 1"),
-    ("transfer.n_restarts=0", "transfer.n_restarts=0", ">= 1"),
+    ("transfer.n_restarts=0", "transfer.n_restarts=0", "from 1 to 100"),
     ("transfer.reg_covar=-1e-6", "transfer.reg_covar=-1e-06", "positive"),
     ("transfer.n_source=0", "transfer.n_source=0", ">= 1 or null"),
     ("transfer.source_data=random", "transfer.source_data='random'", "uniform, babbling, correspondence"),
@@ -218,6 +218,12 @@ BAD_VALUES = [
     ("robot.target.joint_limits=[[0.4,2.9]]", "robot.target.joint_limits=", "one .* pair per link"),
     ("robot.source.lengths=[0.5,0.5,0.5]", "robot.source.joint_limits=", "one .* pair per link"),
     ("robot.name=", "robot.name=''", "non-empty name"),
+    # From a probe of bad input: each ran into an overflow, a 10-minute fit or a merged curve.
+    ("explorer.noise=1e308", "explorer.noise=1e+308", "at most 1000"),
+    ("explorer.goal_cell=1e-300", "explorer.goal_cell=1e-300", "at least 1e-06 m"),
+    ("evaluation.spacing=1e-320", "evaluation.spacing=1e-320", "at least 1e-06 m"),
+    ("transfer.n_restarts=100000", "transfer.n_restarts=100000", "from 1 to 100"),
+    ("label='scratch '", "label='scratch '", "without spaces at its ends"),
     ("seed=-1", "seed=-1", "from 0 to 2\\*\\*63 - 1"),
     # kt-plot read seeds of 2**63 and above as floats: 10**20 and 10**20 + 1 were one seed
     ("seed=100000000000000000000", "seed=100000000000000000000", "from 0 to 2\\*\\*63 - 1"),
@@ -362,3 +368,11 @@ def test_science_holds_what_decides_a_curve_and_not_the_names_or_the_seed(settin
             == settings_for("transfer=none", "robot.source.lengths=[0.6,0.4]").science())
     # Options that do nothing are left out: source_spread without correspondence source data.
     assert "transfer.source_spread" not in settings_for("transfer.source_data=uniform").science()
+
+
+def test_minus_zero_is_zero_in_a_label_and_a_hash(settings_for):
+    """transfer.filter_quantile=-0.0 was a curve of its own, 'density=-0', with a hash of its own."""
+    minus = settings_for("transfer.filter=density", "transfer.filter_quantile=-0.0")
+    plus = settings_for("transfer.filter=density", "transfer.filter_quantile=0.0")
+    assert minus.run_label == plus.run_label == "lpa@180 density=0"
+    assert minus.config_hash() == plus.config_hash()

@@ -961,3 +961,16 @@ def test_a_dollar_in_a_label_is_text_not_mathtext(tmp_path):
         assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     assert "could not draw" not in err.getvalue(), err.getvalue()
     assert (tmp_path / "out" / "figures" / "custom_two_link.png").is_file()
+
+
+def test_robot_names_that_read_alike_as_file_names_get_figures_of_their_own(tmp_path):
+    """'arm/v2' and 'arm v2' both became custom_arm_v2: kt-plot said 8 figure files and wrote
+    4, one robot's over the other's."""
+    for robot in ("arm/v2", "arm v2"):
+        write_condition(tmp_path / "runs" / robot.replace("/", "-").replace(" ", "+"), "custom",
+                        "scratch", scratch_rate, seeds=range(2), robot=robot)
+    out = io.StringIO()
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(out):
+        assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
+    pngs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("custom_*.png"))
+    assert len(pngs) == 2 and all(p.startswith("custom_arm_v2_") for p in pngs), pngs
