@@ -728,3 +728,20 @@ def test_sweeps_the_basic_sweeper_cannot_run_and_wrong_types_in_a_config_dir_are
                                    "so no job would run"]
     assert output_lines(typed)[0].startswith(
         f"kt-run: error: {tmp_path / 'conf' / 'schedule' / 'short.yaml'}: schedule.duration='abc' is not allowed")
+
+
+def test_another_seeds_results_without_a_record_are_refused_not_taken_for_an_interrupted_write(tmp_path):
+    """A results.csv without results.json is taken for this job's interrupted write only if it
+    holds this job's label, seed and length: a copied seed-1 file in seed 0's folder passed a
+    check without the seed (a mutation audit) and was run over."""
+    (tmp_path / "one").mkdir()
+    (done,) = run_driver([(tmp_path / "one", ("seed=1", *SMALL))])
+    assert done.returncode == 0
+    (tmp_path / "zero" / "run").mkdir(parents=True)
+    copied = tmp_path / "zero" / "run" / RESULTS_NAME
+    copied.write_bytes((tmp_path / "one" / "run" / RESULTS_NAME).read_bytes())
+    before = copied.read_bytes()
+    (refused,) = run_driver([(tmp_path / "zero", ("seed=0", *SMALL))])
+    assert refused.returncode == 2
+    assert "was not written by kt-run for this configuration" in output_lines(refused)[-1]
+    assert copied.read_bytes() == before and not (tmp_path / "zero" / "run" / META_NAME).exists()

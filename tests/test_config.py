@@ -220,6 +220,7 @@ BAD_VALUES = [
     ("robot.name=", "robot.name=''", "non-empty name"),
     # From a probe of bad input: each ran into an overflow, a 10-minute fit or a merged curve.
     ("explorer.noise=1e308", "explorer.noise=1e+308", "at most 1000"),
+    ("transfer.filter_quantile=1", "transfer.filter_quantile=1.0", r"a fraction in \[0, 1\)"),
     ("explorer.goal_cell=1e-300", "explorer.goal_cell=1e-300", "at least 1e-06 m"),
     ("evaluation.spacing=1e-320", "evaluation.spacing=1e-320", "at least 1e-06 m"),
     ("transfer.n_restarts=100000", "transfer.n_restarts=100000", "from 1 to 100"),
@@ -376,3 +377,15 @@ def test_minus_zero_is_zero_in_a_label_and_a_hash(settings_for):
     plus = settings_for("transfer.filter=density", "transfer.filter_quantile=0.0")
     assert minus.run_label == plus.run_label == "lpa@180 density=0"
     assert minus.config_hash() == plus.config_hash()
+
+
+def test_samples_by_counts_a_rounded_time_whole_and_labels_name_the_weight(settings_for):
+    """From a mutation audit: the millionth of a sample's slack in samples_by and the w= of a
+    label passed any test (0.7 x 10 is exact in floating point; no test read a weight's label)."""
+    from kt.config import ExplorerConfig, preset_settings
+
+    assert 0.29 * 100 < 29 and ExplorerConfig(rate=100).samples_by(0.29) == 29
+    assert ExplorerConfig(rate=1).samples_by(179.99999) == 179  # the slack is a millionth, no more
+    assert settings_for("transfer.weight=0.3").run_label == "lpa@180 w=0.3"
+    labels = preset_settings("negative_transfer")  # {label: settings}: one per condition
+    assert "lpa@900 w=0.3" in labels and len(labels) == 11, sorted(labels)  # its 11 conditions, apart

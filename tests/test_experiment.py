@@ -887,3 +887,54 @@ def test_options_of_kts_model_under_a_model_of_ones_own_are_warned_of(settings_f
     with pytest.raises(ConfigError, match=r"^explorer.model_params=None is not allowed: it must be a mapping"):
         Settings(explorer={"model_class": Affine, "model_params": None}).validate()
     assert "explorer.model_class" not in settings_for(*OWN_MODEL).science()
+
+
+# ------------------------------------------------------------------ from a mutation audit
+def test_the_density_filter_keeps_the_typical_points_and_accuracy_uses_the_tolerance(settings_for):
+    """A filter keeping the least typical points (>= turned <=) and a transfer accuracy counted
+    at a fixed 0.01 m passed every test: reuse stayed between 0 and 1, and the tolerance was
+    always 0.01."""
+    dense = quiet_run(settings_for(*OWN_MODEL, "transfer.filter=density"))
+    assert dense[-1]["reuse_fraction"] > 0.5  # 0.69 here; the least typical side keeps < 0.35
+    accuracy = {t: quiet_run(settings_for(*OWN_MODEL, "transfer=pa", f"evaluation.tolerance={t}"))[-1]
+                ["transfer_accuracy"] for t in (0.01, 0.05)}
+    assert accuracy[0.01] < 0.7 and accuracy[0.05] > accuracy[0.01]  # 0.49 and 1.0 here
+
+
+def test_weight_decay_is_seconds_and_motor_babbling_is_its_number_of_commands(settings_for):
+    """transfer.weight_decay is in seconds: at explorer.rate=2 it is twice as many steps (only
+    rate 1 was ever run); and exactly explorer.motor_babbling commands are random, the first
+    rows of the motor stream (one fewer passed)."""
+    from kt.experiment import transfer
+    from kt.explore import GoalBabbling, Stream
+    from kt.models import NearestNeighbourInverse
+
+    settings = settings_for(*OWN_MODEL, "explorer.rate=2", "transfer.weight_decay=10")
+    pair = settings.robot.pair()
+    model = NearestNeighbourInverse()
+    explorer = GoalBabbling.create(pair.target, model, np.random.default_rng(3), motor_babbling=10)
+    explorer.explore(11)
+    _, _, motor_rng = np.random.default_rng(3).spawn(3)
+    limits = pair.target.limits_array
+    expected = limits[:, 0] + Stream(motor_rng, 2).take(11) * (limits[:, 1] - limits[:, 0])
+    assert np.array_equal(model.q_[:10], expected[:10])
+    assert not np.allclose(model.q_[10], expected[10])  # the eleventh is goal babbling's
+    explorer.explore(100)
+    transfer(pair, model, settings, np.random.default_rng(4), explorer)
+    assert explorer.weight_decay_steps == 20.0
+
+
+def test_forgetting_measures_the_radius_in_joint_ranges():
+    """forget_radius is a distance between commands scaled to [0, 1] per joint: on joints of
+    range 2, an own command 0.08 rad away (0.04 scaled) retires a transferred one, 0.12 rad
+    (0.06) does not. The old test only saw the count fall."""
+    from kt.explore import Forgetting, _random_steps_after_transfer
+
+    lower, upper = np.array([0.0, 0.0]), np.array([2.0, 2.0])
+    for offset, retired in ((0.08, True), (0.12, False)):
+        q_store = np.array([[1.0, 1.0], [1.0 + offset, 1.0]])
+        active = np.ones(2, dtype=np.uint8)
+        f = Forgetting(q_store[:1], np.array([0]), lower, upper, 0.05)
+        _random_steps_after_transfer(q_store, active, 1, 2, lower, upper, np.array([1.0, 1.0]), 1.0,
+                                     0.0, 0, f.tree, f.active, f.index, f.radius)
+        assert active[0] == (0 if retired else 1), offset

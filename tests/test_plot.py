@@ -974,3 +974,22 @@ def test_robot_names_that_read_alike_as_file_names_get_figures_of_their_own(tmp_
         assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     pngs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("custom_*.png"))
     assert len(pngs) == 2 and all(p.startswith("custom_arm_v2_") for p in pngs), pngs
+
+
+def test_curves_are_the_mean_and_their_band_one_sd_with_a_skewed_seed(tmp_path):
+    """The planted seeds lay symmetric around their mean, so a median curve or a 2-s.d. band
+    passed (a mutation audit): one seed far above the others tells them apart."""
+    def rate(t, seed):
+        return 0.7 if seed == 2 else 0.1
+
+    write_condition(tmp_path, "custom", "scratch", rate, seeds=range(3))
+    frame, _ = report.prepare(load_all([tmp_path]))
+    stats = report.curve_stats(frame, "custom", "two_link")
+    assert np.allclose(stats["mean"], 0.3) and np.allclose(stats["std"], np.std([0.1, 0.1, 0.7], ddof=1))
+    figure = plot.custom_figure(frame, "custom", "two_link")
+    ax = figure.axes[0]
+    line = ax.get_lines()[0]
+    assert np.allclose(line.get_ydata(), 0.3)
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    sd = np.std([0.1, 0.1, 0.7], ddof=1)
+    assert np.isclose(band.min(), 0.3 - sd) and np.isclose(band.max(), 0.3 + sd)

@@ -200,3 +200,22 @@ def test_a_robot_file_without_a_source_section_is_one_sentence(tmp_path, monkeyp
         _check_robot_file("half")
     _check_robot_file("my_own_arms")  # not a packaged robot: its arms are the config's
     assert Settings().validate().robot.name == "two_link"
+
+
+def test_each_test_point_is_the_grid_position_nearest_its_cell_centre():
+    """The paper's test points are 'evenly spread': one per cell, the grid position nearest the
+    cell's centre. Only their count was tested, so the farthest one passed too."""
+    from kt.evaluate import evaluation_grid_per_joint, evaluation_points
+
+    arm, spacing = load_pair("two_link").target, 0.05
+    points = evaluation_points(arm, spacing)
+    positions = arm.forward(arm.joint_grid(evaluation_grid_per_joint(2)))
+    cells = np.floor(positions / spacing).astype(np.int64)
+    distance = np.linalg.norm(positions - (cells + 0.5) * spacing, axis=1)
+    nearest = {}
+    for cell, d in zip(map(tuple, cells), distance):
+        nearest[cell] = min(d, nearest.get(cell, np.inf))
+    point_cells = np.floor(points / spacing).astype(np.int64)
+    assert len(points) == len(nearest) and len(set(map(tuple, point_cells))) == len(points)
+    got = np.linalg.norm(points - (point_cells + 0.5) * spacing, axis=1)
+    assert np.allclose(got, [nearest[tuple(c)] for c in point_cells], rtol=0, atol=1e-15)

@@ -305,3 +305,22 @@ def test_lpa_blends_its_local_maps_by_the_responsibilities(two_link):
     assert (gamma.max(axis=1) < 0.9).sum() > 10  # points between clusters, where the blend matters
     expected = sum(gamma[:, [k]] * (z_new @ M.T + b) for k, (M, b) in enumerate(lpa.maps_))
     np.testing.assert_allclose(lpa.transform(z_new), expected, atol=1e-10)
+
+
+def test_lpas_smallest_cluster_is_d_plus_one_pairs_by_default():
+    """n_min=None means D + 1 (METHOD.md): D + 2 gave other clusters and passed every test (a
+    mutation audit). On 60 two-link pairs D + 1 = 5 splits into 9 clusters, 6 into 6."""
+    import warnings
+
+    from kt.robots import load_pair
+    from kt.transfer import LocalProcrustesAnalysis
+
+    pair = load_pair("two_link")
+    q = pair.target.sample_joints(60, np.random.default_rng(0))
+    zt, zs = np.hstack([q, pair.target.forward(q)]), np.hstack([q, pair.source.forward(q)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fits = {n: LocalProcrustesAnalysis(n_min=n, motor_dims=2, random_state=0).fit(zs, zt)
+                for n in (None, 5, 6)}
+    assert fits[None].n_components_ == fits[5].n_components_ == 9 and fits[6].n_components_ == 6
+    assert np.array_equal(fits[None].transform(zs), fits[5].transform(zs))
