@@ -507,6 +507,8 @@ def _check_config_files(args: list[str]) -> str | None:
     schema = None
     hint = "mend it or move it out of the config dir"
     for folder in _config_dirs(args)[0]:
+        if not folder.is_dir():  # Hydra: "Additional config directory not found", exit 1
+            return f"--config-dir {folder} is not allowed: there is no such folder"
         for path, group, text, content, error in _chosen_files(folder, args):
             if isinstance(error, yaml.YAMLError):
                 mark = getattr(error, "problem_mark", None)

@@ -459,6 +459,9 @@ def main(argv=None) -> int:
         if out.is_file() or out.name in PROTECTED_NAMES or out.resolve() in inputs:
             raise _Refused(f"refusing --out {out}: it is a file (maybe an input results file), "
                            "not a directory for figures/ and report.md")
+        if (out / "figures").exists() and not (out / "figures").is_dir():  # one error per figure
+            raise _Refused(f"refusing --out {out}: {out / 'figures'} is a file, not the folder "
+                           "for the figures")
         _check_target(out / "report.md", inputs)
         loaded, skipped = _load(args.dirs)
     except (ResultsError, _Refused) as error:

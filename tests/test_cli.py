@@ -72,6 +72,7 @@ BAD = [
     Bad(("transfer=null",), "transfer", "null", "one of its configs", ("lpa", "none", "pa")),
     Bad(("experiment=null",), "experiment", "null", "one of its configs", ("leave it out",)),
     Bad(("hydra/launcher=null",), "hydra/launcher", "null", "one of its configs"),
+    Bad(("--config-dir", "/no/such/folder"), "--config-dir /no/such/folder", "", "no such folder"),
     # Hydra: "Key 'ridge' is not in struct", a multi-line error with exit 1
     Bad(("explorer.model_params.ridge=5",), "explorer.model_params.ridge", "5",
         r"add it with \+\+explorer.model_params.ridge=5"),

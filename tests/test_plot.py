@@ -993,3 +993,17 @@ def test_curves_are_the_mean_and_their_band_one_sd_with_a_skewed_seed(tmp_path):
     band = ax.collections[0].get_paths()[0].vertices[:, 1]
     sd = np.std([0.1, 0.1, 0.7], ddof=1)
     assert np.isclose(band.min(), 0.3 - sd) and np.isclose(band.max(), 0.3 + sd)
+
+
+def test_a_file_where_the_figures_folder_goes_is_refused_up_front(tmp_path):
+    """--out DIR whose figures/ is a file printed one error per figure, then wrote the report."""
+    write_condition(tmp_path / "runs", "custom", "scratch", scratch_rate, seeds=range(2))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "figures").write_text("not a folder")
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(err):
+        assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 2
+    assert err.getvalue().strip().splitlines() == [
+        f"kt-plot: error: refusing --out {tmp_path / 'out'}: {tmp_path / 'out' / 'figures'} is a file, "
+        "not the folder for the figures"]
+    assert not (tmp_path / "out" / "report.md").exists()
