@@ -147,16 +147,32 @@ def _differences(settings, record: dict, most: int = 3) -> str:
             + "; this job's: " + ", ".join(k if k == "..." else repr(ours.get(k, "unset")) for k in shown) + ")")
 
 
-def _other_code(record: dict) -> str:
+def _own_classes(settings) -> dict:
+    """``{import path: module digest}`` of the classes of one's own a run uses (a model, a map)."""
+    from kt.plugins import module_digest
+
+    paths = [settings.explorer.model_class]
+    if settings.transfer.method != "none":
+        paths.append(settings.transfer.map_class)
+    return {path: module_digest(path) for path in paths if path}
+
+
+def _other_code(record: dict, settings=None) -> str:
     """`` (written by other kt code: ...)`` when a results.json ``record`` names kt sources other
-    than these; "" when they are these, or not recorded (an older kt)."""
-    try:
-        theirs = record["kt"]["sources"]
-    except (KeyError, TypeError):
-        return ""
-    ours = sources_digest()[:16]
-    return "" if theirs == ours else (f" (written by other kt code, sources {theirs}, this kt's {ours}: "
-                                      "a new hydra.sweep.dir runs it with this code)")
+    than these, or other code of a class of one's own that ``settings`` use; "" when they are
+    these, or not recorded (an older kt)."""
+    kt_record = record.get("kt") if isinstance(record.get("kt"), dict) else {}
+    theirs, ours = kt_record.get("sources"), sources_digest()[:16]
+    if theirs is not None and theirs != ours:
+        return (f" (written by other kt code, sources {theirs}, this kt's {ours}: a new "
+                "hydra.sweep.dir runs it with this code)")
+    recorded = kt_record.get("classes") if isinstance(kt_record.get("classes"), dict) else {}
+    changed = [path for path, digest in (_own_classes(settings) if settings else {}).items()
+               if path in recorded and recorded[path] != digest]
+    if changed:
+        return (f" (written by other code of {', '.join(changed)}: its module changed since; a new "
+                "hydra.sweep.dir runs it with this code)")
+    return ""
 
 
 def _file_state(path: Path):
@@ -285,7 +301,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
         if recorded == config_hash and damage is None:
-            log.info("already complete, skipped: %s%s", results, _other_code(read_record(output_dir)))
+            log.info("already complete, skipped: %s%s", results, _other_code(read_record(output_dir), settings))
             return None
         if damage is not None:
             log.warning("%s; it holds this configuration's results, so running again (the old file "
@@ -327,7 +343,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),
-                        "kt": {"version": __version__, "sources": sources_digest()[:16]},
+                        "kt": {"version": __version__, "sources": sources_digest()[:16],
+                               **({"classes": classes} if (classes := _own_classes(settings)) else {})},
                         "settings": settings.science()})
     last = rows[-1]
     log.info("%s seed %d: reaching rate %.3f at %g s (%.2f s wall) -> %s", settings.run_label,

@@ -68,3 +68,18 @@ def failure(error: BaseException) -> str:
     frame = (own or frames or [None])[-1]
     where = f" at {os.path.basename(frame.filename)}:{frame.lineno}" if frame else ""
     return f"{type(error).__name__}{where}: {error}"
+
+
+def module_digest(path: str) -> str | None:
+    """The first 16 hex digits of the sha256 of the source file of the module holding the class
+    at ``path``; None if it has none to read. results.json records it: editing the class does
+    not change the config hash, and a rerun that skips says the code changed."""
+    import hashlib
+    import importlib
+
+    try:
+        source = inspect.getsourcefile(importlib.import_module(str(path).rpartition(".")[0]))
+        with open(source, "rb") as handle:
+            return hashlib.sha256(handle.read()).hexdigest()[:16]
+    except (ImportError, TypeError, OSError, ValueError):
+        return None

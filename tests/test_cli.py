@@ -366,6 +366,34 @@ def test_results_record_the_kt_code_that_wrote_them_and_a_skip_names_other_code(
             "hydra.sweep.dir runs it with this code)") in caplog.text
 
 
+def test_a_skip_names_an_edited_class_of_ones_own(tmp_path, compose, caplog, monkeypatch):
+    """Editing one's model class changes no config: a rerun skipped its jobs with no word (a
+    researcher's probe). results.json records a digest of the class's module, and the skip line
+    names the class whose module changed."""
+    import json
+    import logging
+    import shutil
+
+    shutil.copy(Path(__file__).parent / "models_of_our_own.py", tmp_path / "editable_models.py")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    overrides = (*SMALL, "explorer.model_class=editable_models.Affine")
+    run_dir = tmp_path / "run"
+    from kt.cli import run_job
+
+    assert run_job(compose(*overrides), run_dir) is not None
+    record = json.loads((run_dir / "results.json").read_text())
+    assert list(record["kt"]["classes"]) == ["editable_models.Affine"]
+    with caplog.at_level(logging.INFO, logger="kt"):
+        assert run_job(compose(*overrides), run_dir) is None
+    assert "already complete, skipped" in caplog.text and "other code" not in caplog.text
+    with open(tmp_path / "editable_models.py", "a") as module:
+        module.write("\n# an edit\n")
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="kt"):
+        assert run_job(compose(*overrides), run_dir) is None  # still skipped: the config is the same
+    assert "(written by other code of editable_models.Affine: its module changed since" in caplog.text
+
+
 def run_job_of(compose, run_dir):
     from kt.cli import run_job
 
