@@ -188,7 +188,7 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     """Remove what Hydra wrote into a run directory for a run that never started (a bad value)."""
     if (output_dir / RESULTS_NAME).exists():
         return
-    before = _BEFORE_RUN if _BEFORE_RUN.get("dir") == output_dir.absolute() else {}
+    before = _BEFORE_RUN if _BEFORE_RUN.get("dir") == os.path.abspath(output_dir) else {}
     if not before.get("record"):  # a record there before kt-run is someone's: left alone
         shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
@@ -429,6 +429,8 @@ def _check_overrides(args: list[str]) -> str | None:
         if override.is_interval_sweep():  # the basic sweeper: "does not support sweep type", a traceback
             return (f"{override.input_line} is not allowed: interval() sweeps need a sweeper that "
                     "samples (Optuna's, say); kt-run's takes lists, range() and choice()")
+        if override.is_sweep_override() and type(override.value()).__name__ == "Glob":
+            continue  # glob(*) over a group's options: Hydra expands it (and names a wrong one)
         if override.is_sweep_override():
             try:
                 values = list(override.sweep_iterator())
@@ -472,16 +474,23 @@ def _plain_parameter_override(override, extra: list[Path]) -> str | None:
     parent, _, name = override.key_or_group.rpartition(".")
     if parent not in _PARAMETER_MAPS or not name or override.input_line.startswith("+"):
         return None
-    group = _PARAMETER_MAPS[parent]
-    folders = [Path(str(files("kt.conf") / group)), *(folder / group for folder in extra)]
-    for path in (p for folder in folders if folder.is_dir() for p in folder.glob("*.yaml")):
+    field = parent.split(".")[1]  # model_params, map_params
+
+    def lists(node) -> bool:  # a mapping that holds field: {name: ...} at any depth
+        if not isinstance(node, dict):
+            return False
+        if isinstance(node.get(field), dict) and name in node[field]:
+            return True
+        return any(lists(value) for value in node.values())
+
+    folders = [Path(str(files("kt.conf"))), *extra]
+    for path in (p for folder in folders if folder.is_dir() for p in folder.rglob("*.yaml")):
         try:
-            listed = OmegaConf.load(str(path)).get(parent.split(".")[1]) or {}
+            content = OmegaConf.to_container(OmegaConf.load(str(path)))
         except Exception:  # noqa: BLE001 - a broken file is _check_config_files' to name
             continue
-        if isinstance(listed, dict) or OmegaConf.is_dict(listed):
-            if name in listed:
-                return None  # a config lists it: a plain override may change it there
+        if lists(content):
+            return None  # a config (an option, a preset) lists it: a plain override may change it
     line = override.input_line
     return (f"{line} is not allowed: {parent} holds the keyword arguments of a class of one's own, "
             f"and a plain override changes only one a config lists; add it with ++{line}")
@@ -660,7 +669,7 @@ def _check_output_dir(args: list[str]) -> str | None:
         if key == "hydra.run.dir":
             _MADE_FOR_RUN[:] = [p.absolute() for p in made[1:]]
             _BEFORE_RUN.clear()
-            _BEFORE_RUN.update(dir=path.absolute(), record=(path / ".hydra").exists(),
+            _BEFORE_RUN.update(dir=os.path.abspath(path), record=(path / ".hydra").exists(),
                                logs={p.name: p.stat().st_size for p in path.glob("*.log")} if path.is_dir() else {})
         try:
             path.mkdir(parents=True, exist_ok=True)
@@ -672,7 +681,8 @@ def _check_output_dir(args: list[str]) -> str | None:
                     folder.rmdir()
                 except OSError:
                     break
-        if not made and not os.access(path, os.W_OK | os.X_OK):  # a colleague's sweep, say
+        used = key == "hydra.sweep.dir" if _multirun(args) else key == "hydra.run.dir"
+        if used and not made and not os.access(path, os.W_OK | os.X_OK):  # a colleague's sweep, say
             return f"{key}={value!r} is not allowed: this user cannot write into it ({path})"
     return None
 

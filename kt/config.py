@@ -412,10 +412,9 @@ class Settings:
         _check(isinstance(self.seed, int) and 0 <= self.seed < 2**63, "seed", self.seed,
                "it must be an integer from 0 to 2**63 - 1 (results.csv and kt-plot keep it as a "
                "64-bit integer)")
-        _check(self.label is None or (isinstance(self.label, str) and self.label == self.label.strip()
-                                      and self.label != ""), "label", self.label,
-               "a label is a non-empty name without spaces at its ends (kt-plot reads 'scratch ' "
-               "as scratch), or null for the derived one")
+        _check(self.label is None or (isinstance(self.label, str) and self.label == self.label.strip()),
+               "label", self.label, "a label is a name without spaces at its ends (kt-plot reads "
+               "'scratch ' as scratch), or null (or '') for the derived one")
         _check(self.label != "scratch" or self.transfer.method == "none", "label", self.label,
                f"scratch names the runs without transfer, the reference kt-plot compares every "
                f"transfer with, and this run has transfer={self.transfer.method}")

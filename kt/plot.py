@@ -293,28 +293,36 @@ def figure_jobs(frame, all_task_spaces=False) -> list[tuple[str, object]]:
     """``(file stem, zero-argument figure builder)`` for everything the rows call for."""
     robots = set(frame["robot"])
     paper = {"two_link": fig2_task_spaces, "three_link": fig4a_task_spaces}
-    jobs = [(TASK_SPACE_FIGURES[r], paper[r]) for r in paper if all_task_spaces or r in robots]
+    jobs = [(TASK_SPACE_FIGURES[r], TASK_SPACE_FIGURES[r], paper[r]) for r in paper
+            if all_task_spaces or r in robots]
     for robot in sorted(robots - set(paper)):
-        jobs.append((_stem(f"task_spaces_{robot}"), lambda r=robot: _other_task_spaces(r, frame)))
+        name = f"task_spaces_{robot}"
+        jobs.append((_stem(name), name, lambda r=robot: _other_task_spaces(r, frame)))
     paper_frame = report.paper_rows(frame)
     for experiment, robot in report.experiments(frame):
         if experiment in EXPERIMENT_FIGURES and report.PAPER_ROBOTS[experiment] == robot:
-            jobs += [(stem, lambda f=function: f(paper_frame))
+            jobs += [(stem, stem, lambda f=function: f(paper_frame))
                      for stem, function in EXPERIMENT_FIGURES[experiment]]
         else:
-            jobs.append((_stem(f"{experiment}_{robot}"),
-                         lambda e=experiment, r=robot: custom_figure(frame, e, r)))
-    return jobs
+            name = f"{experiment}_{robot}"
+            jobs.append((_stem(name), name, lambda e=experiment, r=robot: custom_figure(frame, e, r)))
+    return _apart(jobs)
 
 
 def _stem(name: str) -> str:
-    """A file name for ``name``: other characters become ``_``, and then a short hash of the
-    name keeps names apart that would read alike ('arm/v2' and 'arm v2' both gave arm_v2, and
-    one figure overwrote the other)."""
-    import hashlib
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
-    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
-    return stem if stem == name else f"{stem}_{hashlib.sha1(name.encode()).hexdigest()[:6]}"
+
+def _apart(jobs: list[tuple[str, str, object]]) -> list[tuple[str, object]]:
+    """``(stem, builder)`` from ``(stem, name, builder)``: stems that two names share (ignoring
+    case, for case-blind file systems) get a short hash of their name ('arm/v2' and 'arm v2'
+    both gave custom_arm_v2, and one figure overwrote the other)."""
+    import hashlib
+    from collections import Counter
+
+    shared = Counter(stem.lower() for stem, _, _ in jobs)
+    return [(f"{stem}_{hashlib.sha1(name.encode()).hexdigest()[:6]}" if shared[stem.lower()] > 1 else stem,
+             build) for stem, name, build in jobs]
 
 
 def _recorded_pairs(frame, robot: str, sides=("source", "target")) -> list:

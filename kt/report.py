@@ -156,6 +156,8 @@ SAME_CURVE_KEYS = frozenset({"schedule.duration"})
 # Keys a run records only when set away from their default: a run without one has the default
 # (results.json of a run with kt's nearest-neighbour model holds no explorer.model_class).
 UNRECORDED_DEFAULTS = {"explorer.model_class": None}
+# (prefix of a class's parameters, the key naming the class) in the recorded settings.
+PARAMETER_KEYS = (("explorer.model_params.", "explorer.model_class"), ("transfer.map_params.", "transfer.map_class"))
 
 
 def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
@@ -186,6 +188,14 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
             if any(key in p for p in parsed.values()):
                 for p in parsed.values():
                     p.setdefault(key, default)
+        # A class's parameters are recorded one key each, and none for {}: a run of the class
+        # without a parameter another run of it sets has it unset (null), not unknown.
+        for prefix, owner in PARAMETER_KEYS:
+            names = {k for p in parsed.values() for k in p if k.startswith(prefix)}
+            for p in parsed.values():
+                if p.get(owner) is not None:
+                    for name in names:
+                        p.setdefault(name, None)
         # A key some files lack (an option that does nothing there, a field another kt version
         # did not have) is compared among the files that recorded it: box-goal runs record no
         # goal_cell, and workspace runs with two cells beside them are two configurations.

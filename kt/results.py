@@ -20,6 +20,7 @@ import warnings
 from pathlib import Path
 
 import pandas as pd
+from pandas._libs.parsers import STR_NA_VALUES  # pandas' missing-value words
 
 RESULTS_NAME = "results.csv"
 META_NAME = "results.json"
@@ -154,11 +155,14 @@ def read_results(path) -> pd.DataFrame:
         raise ResultsError(f"{path}: cannot be read ({error.strerror})") from None
     record = read_record(path.parent)
     try:
-        # Only an empty cell is missing: a run labelled NA, nan or None keeps its label (pandas
-        # reads those words as missing by default, and the file then looked damaged).
+        # In the text columns only an empty cell is missing: a run labelled NA, nan or None keeps
+        # its label (pandas reads those words as missing by default, and the file then looked
+        # damaged). The number columns keep pandas' missing-value words (a hand-made 'nan').
         frame = pd.read_csv(
             io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str, "experiment": str},
-            keep_default_na=False, na_values=[""],
+            keep_default_na=False,
+            na_values={column: ([""] if column not in NUMERIC_COLUMNS else sorted(STR_NA_VALUES))
+                       for column in COLUMNS},
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None

@@ -735,9 +735,10 @@ def test_a_folder_this_user_cannot_write_into_is_one_sentence(tmp_path, monkeypa
     theirs = tmp_path / "theirs"
     theirs.mkdir()
     monkeypatch.setattr(cli.os, "access", lambda path, mode: Path(path) != theirs)
-    assert cli._check_output_dir([f"hydra.sweep.dir={theirs}"]) == (
+    assert cli._check_output_dir(["-m", f"hydra.sweep.dir={theirs}"]) == (
         f"hydra.sweep.dir={str(theirs)!r} is not allowed: this user cannot write into it ({theirs})")
-    assert cli._check_output_dir([f"hydra.sweep.dir={tmp_path / 'mine'}"]) is None
+    assert cli._check_output_dir(["-m", f"hydra.sweep.dir={tmp_path / 'mine'}"]) is None
+    assert cli._check_output_dir([f"hydra.sweep.dir={theirs}"]) is None  # one run does not use it
 
 
 def test_sweeps_the_basic_sweeper_cannot_run_and_wrong_types_in_a_config_dir_are_one_sentence(tmp_path):
@@ -774,3 +775,37 @@ def test_another_seeds_results_without_a_record_are_refused_not_taken_for_an_int
     assert refused.returncode == 2
     assert "was not written by kt-run for this configuration" in output_lines(refused)[-1]
     assert copied.read_bytes() == before and not (tmp_path / "zero" / "run" / META_NAME).exists()
+
+
+def test_a_run_folder_given_with_dot_dot_keeps_what_was_there(tmp_path):
+    """Hydra's output_dir is normalised and the folder given was not, so ../d1 matched nothing
+    and a refused run deleted the record and log that were in d1 before (a diff review)."""
+    (tmp_path / "d1" / ".hydra").mkdir(parents=True)
+    (tmp_path / "d1" / ".hydra" / "config.yaml").write_text("x\n")
+    (tmp_path / "d1" / "kt-run.log").write_text("an earlier log\n")
+    (tmp_path / "sub").mkdir()
+    payload = json.dumps([{"cwd": str(tmp_path / "sub"), "args": ["explorer.k=0", "hydra.run.dir=../d1"]}])
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run([sys.executable, "-c", DRIVER], input=payload, capture_output=True,
+                          text=True, env=env, timeout=300)
+    (result,) = json.loads(done.stdout.splitlines()[-1])
+    assert result["returncode"] == 2
+    assert (tmp_path / "d1" / ".hydra" / "config.yaml").read_text() == "x\n"
+    assert (tmp_path / "d1" / "kt-run.log").read_text() == "an earlier log\n"
+
+
+def test_plain_parameter_overrides_pass_where_a_preset_lists_the_key_and_glob_sweeps_pass(tmp_path):
+    """A --config-dir preset that sets transfer.map_params.scale may be overridden plainly (the
+    check looked only in transfer/); glob(*) over a group is Hydra's to expand; label='' runs
+    with the derived label, as before."""
+    from kt import cli
+
+    (tmp_path / "conf" / "experiment").mkdir(parents=True)
+    (tmp_path / "conf" / "experiment" / "mymap.yaml").write_text(
+        "# @package _global_\ntransfer:\n  map_params: {scale: 1.0}\n")
+    folder = str(tmp_path / "conf")
+    assert cli._check_overrides(["--config-dir", folder, "experiment=mymap", "transfer.map_params.scale=2.0"]) is None
+    assert "add it with ++" in cli._check_overrides(["--config-dir", folder, "transfer.map_params.shift=2.0"])
+    assert cli._check_overrides(["-m", "transfer=glob(*)"]) is None
+    from kt.config import Settings
+    assert Settings(label="").validate().run_label == "lpa@180"

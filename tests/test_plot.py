@@ -1007,3 +1007,36 @@ def test_a_file_where_the_figures_folder_goes_is_refused_up_front(tmp_path):
         f"kt-plot: error: refusing --out {tmp_path / 'out'}: {tmp_path / 'out' / 'figures'} is a file, "
         "not the folder for the figures"]
     assert not (tmp_path / "out" / "report.md").exists()
+
+
+def test_a_class_run_without_a_parameter_is_apart_from_one_with_it(tmp_path):
+    """model_params {} records no key, so beside {ridge: 10} the key was compared among the one
+    file that had it and both runs were one curve (a diff review)."""
+    for name, params in (("plain", {}), ("ridged", {"explorer.model_params.ridge": 10.0})):
+        write_condition(tmp_path / name, "custom", "scratch", scratch_rate, seeds=range(2))
+        for results in (tmp_path / name).rglob("results.csv"):
+            rows = load_all([results])
+            write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
+                          config_hash="test", meta={"settings": {"explorer.model_class": "m.A", **params}})
+    frame, _ = report.prepare(load_all([tmp_path]))
+    assert set(frame["label"]) == {"scratch explorer.model_params.ridge=null",
+                                   "scratch explorer.model_params.ridge=10"}
+
+
+def test_hand_made_files_may_write_nan_in_number_columns_and_plain_names_keep_their_stem(tmp_path):
+    """Reading labels such as NA as text must not refuse 'nan' in a number column, as pandas
+    reads it; and only names that collide as file names get a hash in their figure's name."""
+    write_condition(tmp_path / "runs", "custom", "scratch", scratch_rate, seeds=range(2), robot="arm@2")
+    path = next((tmp_path / "runs").rglob("results.csv"))
+    text = path.read_text().splitlines()
+    header = text[0].split(",")
+    column = header.index("transfer_at")
+    rows = [line.split(",") for line in text[1:]]
+    for row in rows:
+        row[column] = "nan"
+    (tmp_path / "hand").mkdir()
+    (tmp_path / "hand" / "results.csv").write_text("\n".join([text[0]] + [",".join(r) for r in rows]) + "\n")
+    frame = load_all([tmp_path / "hand"])
+    assert frame["transfer_at"].isna().all() and len(frame) == len(rows)
+    stems = [stem for stem, _ in plot.figure_jobs(report.prepare(load_all([tmp_path / "runs"]))[0])]
+    assert "custom_arm_2" in stems and "task_spaces_arm_2" in stems
