@@ -319,6 +319,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             _fail(f"{results} already holds results of a different configuration{differences}; refusing "
                   "to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
                   error=OutputExists)
+    classes = _own_classes(settings)  # before the run: the code this process imported
     state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)
     started = time.perf_counter()
@@ -344,7 +345,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),
                         "kt": {"version": __version__, "sources": sources_digest()[:16],
-                               **({"classes": classes} if (classes := _own_classes(settings)) else {})},
+                               **({"classes": classes} if classes else {})},
                         "settings": settings.science()})
     last = rows[-1]
     log.info("%s seed %d: reaching rate %.3f at %g s (%.2f s wall) -> %s", settings.run_label,
@@ -421,7 +422,7 @@ def _check_overrides(args: list[str]) -> str | None:
             unknown = _unknown_key(schema, key)
             if unknown:
                 return unknown
-        plain_parameter = _plain_parameter_override(override, extra)
+        plain_parameter = _plain_parameter_override(override, extra, args)
         if plain_parameter:
             return plain_parameter
         if override.type.name != "CHANGE":
@@ -429,11 +430,17 @@ def _check_overrides(args: list[str]) -> str | None:
         if override.is_interval_sweep():  # the basic sweeper: "does not support sweep type", a traceback
             return (f"{override.input_line} is not allowed: interval() sweeps need a sweeper that "
                     "samples (Optuna's, say); kt-run's takes lists, range() and choice()")
-        if override.is_sweep_override() and type(override.value()).__name__ == "Glob":
-            continue  # glob(*) over a group's options: Hydra expands it (and names a wrong one)
+        glob = override.is_sweep_override() and type(override.value()).__name__ == "Glob"
+        if glob and key not in CONFIG_GROUPS:  # Hydra launches 0 jobs and exits 0
+            return (f"{override.input_line} is not allowed: glob() chooses among a config group's "
+                    f"options ({', '.join(CONFIG_GROUPS)}), and {key} is no group")
         if override.is_sweep_override():
             try:
-                values = list(override.sweep_iterator())
+                if glob:  # the group's options it matches (Hydra's ConfigLoader does it later)
+                    values = override.value().filter(sorted(set(config_options(key)).union(
+                        p.stem for folder in extra for p in (folder / key).glob("*.yaml"))))
+                else:
+                    values = list(override.sweep_iterator())
             except Exception as error:  # noqa: BLE001 - range(0,10,0): Hydra's traceback otherwise
                 return f"{override.input_line} is not allowed: {error}"
             if not values:
@@ -463,13 +470,11 @@ def _check_overrides(args: list[str]) -> str | None:
 _PARAMETER_MAPS = {"explorer.model_params": "explorer", "transfer.map_params": "transfer"}
 
 
-def _plain_parameter_override(override, extra: list[Path]) -> str | None:
+def _plain_parameter_override(override, extra: list[Path], args: list[str]) -> str | None:
     """One sentence for ``explorer.model_params.NAME=VALUE`` (or ``transfer.map_params``) without
-    ``++`` where no config of the group lists NAME: Hydra refuses to add the key with a
+    ``++`` where no config the command reads lists NAME: Hydra refuses to add the key with a
     multi-line "Key 'NAME' is not in struct" error."""
     from importlib.resources import files
-
-    from omegaconf import OmegaConf
 
     parent, _, name = override.key_or_group.rpartition(".")
     if parent not in _PARAMETER_MAPS or not name or override.input_line.startswith("+"):
@@ -481,16 +486,12 @@ def _plain_parameter_override(override, extra: list[Path]) -> str | None:
             return False
         if isinstance(node.get(field), dict) and name in node[field]:
             return True
-        return any(lists(value) for value in node.values())
+        return any(lists(value) for key, value in node.items() if key != "conditions")
 
-    folders = [Path(str(files("kt.conf"))), *extra]
-    for path in (p for folder in folders if folder.is_dir() for p in folder.rglob("*.yaml")):
-        try:
-            content = OmegaConf.to_container(OmegaConf.load(str(path)))
-        except Exception:  # noqa: BLE001 - a broken file is _check_config_files' to name
-            continue
-        if lists(content):
-            return None  # a config (an option, a preset) lists it: a plain override may change it
+    for folder in (Path(str(files("kt.conf"))), *extra):  # the files this command reads
+        for _, _, _, content, _ in _chosen_files(folder, args):
+            if lists(content):
+                return None  # a config (an option, a preset) lists it: a plain override may change it
     line = override.input_line
     return (f"{line} is not allowed: {parent} holds the keyword arguments of a class of one's own, "
             f"and a plain override changes only one a config lists; add it with ++{line}")

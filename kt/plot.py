@@ -321,8 +321,15 @@ def _apart(jobs: list[tuple[str, str, object]]) -> list[tuple[str, object]]:
     from collections import Counter
 
     shared = Counter(stem.lower() for stem, _, _ in jobs)
-    return [(f"{stem}_{hashlib.sha1(name.encode()).hexdigest()[:6]}" if shared[stem.lower()] > 1 else stem,
-             build) for stem, name, build in jobs]
+    kept = set()  # per shared stem, the one name that needed no change keeps it
+    out = []
+    for stem, name, build in jobs:
+        if shared[stem.lower()] > 1 and (stem != name or stem.lower() in kept):
+            stem = f"{stem}_{hashlib.sha1(name.encode()).hexdigest()[:6]}"
+        elif shared[stem.lower()] > 1:
+            kept.add(stem.lower())
+        out.append((stem, build))
+    return out
 
 
 def _recorded_pairs(frame, robot: str, sides=("source", "target")) -> list:

@@ -3,6 +3,7 @@ or an inverse model (``explorer.model_class``). Importing one and making its key
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 
@@ -70,16 +71,19 @@ def failure(error: BaseException) -> str:
     return f"{type(error).__name__}{where}: {error}"
 
 
+@functools.lru_cache(maxsize=None)
 def module_digest(path: str) -> str | None:
-    """The first 16 hex digits of the sha256 of the source file of the module holding the class
-    at ``path``; None if it has none to read. results.json records it: editing the class does
-    not change the config hash, and a rerun that skips says the code changed."""
+    """The first 16 hex digits of the sha256 of the source file that defines the class at
+    ``path`` (its own module, also when a package re-exports it); None if there is none to read.
+    results.json records it: editing the class does not change the config hash, and a rerun that
+    skips says the code changed. Taken once per process, when a run first asks (its jobs run the
+    code imported then, even if the file is edited meanwhile)."""
     import hashlib
-    import importlib
 
+    module_name, _, class_name = str(path).rpartition(".")
     try:
-        source = inspect.getsourcefile(importlib.import_module(str(path).rpartition(".")[0]))
-        with open(source, "rb") as handle:
+        cls = getattr(importlib.import_module(module_name), class_name)
+        with open(inspect.getsourcefile(cls), "rb") as handle:
             return hashlib.sha256(handle.read()).hexdigest()[:16]
-    except (ImportError, TypeError, OSError, ValueError):
+    except (ImportError, AttributeError, TypeError, OSError, ValueError):
         return None

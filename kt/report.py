@@ -191,10 +191,12 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         # A class's parameters are recorded one key each, and none for {}: a run of the class
         # without a parameter another run of it sets has it unset (null), not unknown.
         for prefix, owner in PARAMETER_KEYS:
-            names = {k for p in parsed.values() for k in p if k.startswith(prefix)}
+            names = {}  # per class: the parameters some run of it sets
+            for p in parsed.values():
+                names.setdefault(p.get(owner), set()).update(k for k in p if k.startswith(prefix))
             for p in parsed.values():
                 if p.get(owner) is not None:
-                    for name in names:
+                    for name in names[p[owner]]:
                         p.setdefault(name, None)
         # A key some files lack (an option that does nothing there, a field another kt version
         # did not have) is compared among the files that recorded it: box-goal runs record no

@@ -20,7 +20,6 @@ import warnings
 from pathlib import Path
 
 import pandas as pd
-from pandas._libs.parsers import STR_NA_VALUES  # pandas' missing-value words
 
 RESULTS_NAME = "results.csv"
 META_NAME = "results.json"
@@ -41,6 +40,10 @@ COLUMNS = (
     "reuse_fraction",
     "experiment",
 )
+
+# pandas' default missing-value words (read_csv's na_values), for the number columns.
+_NA_WORDS = ["", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND", "1.#QNAN",
+             "<NA>", "N/A", "NA", "NULL", "NaN", "None", "n/a", "nan", "null"]
 
 NUMERIC_COLUMNS = (
     "transfer_at",
@@ -161,8 +164,7 @@ def read_results(path) -> pd.DataFrame:
         frame = pd.read_csv(
             io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str, "experiment": str},
             keep_default_na=False,
-            na_values={column: ([""] if column not in NUMERIC_COLUMNS else sorted(STR_NA_VALUES))
-                       for column in COLUMNS},
+            na_values={column: ([""] if column not in NUMERIC_COLUMNS else _NA_WORDS) for column in COLUMNS},
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None

@@ -388,6 +388,12 @@ def test_a_skip_names_an_edited_class_of_ones_own(tmp_path, compose, caplog, mon
     assert "already complete, skipped" in caplog.text and "other code" not in caplog.text
     with open(tmp_path / "editable_models.py", "a") as module:
         module.write("\n# an edit\n")
+    from kt.plugins import module_digest
+
+    with caplog.at_level(logging.INFO, logger="kt"):  # this process still runs the code it imported
+        assert run_job(compose(*overrides), run_dir) is None
+    assert "other code" not in caplog.text
+    module_digest.cache_clear()  # as in a new process, which imports the edited module
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="kt"):
         assert run_job(compose(*overrides), run_dir) is None  # still skipped: the config is the same
@@ -806,6 +812,26 @@ def test_plain_parameter_overrides_pass_where_a_preset_lists_the_key_and_glob_sw
     folder = str(tmp_path / "conf")
     assert cli._check_overrides(["--config-dir", folder, "experiment=mymap", "transfer.map_params.scale=2.0"]) is None
     assert "add it with ++" in cli._check_overrides(["--config-dir", folder, "transfer.map_params.shift=2.0"])
+    # A file the command does not read lists nothing for it (a review: any YAML counted)
+    assert "add it with ++" in cli._check_overrides(["--config-dir", folder, "transfer.map_params.scale=2.0"])
     assert cli._check_overrides(["-m", "transfer=glob(*)"]) is None
+    assert "it sweeps over no value" in cli._check_overrides(["-m", "transfer=glob(zz*)"])
+    assert "explorer.k is no group" in cli._check_overrides(["-m", "explorer.k=glob(*)"])
     from kt.config import Settings
     assert Settings(label="").validate().run_label == "lpa@180"
+
+
+def test_the_digest_of_a_re_exported_class_follows_the_file_that_defines_it(tmp_path, monkeypatch):
+    """mypkg/__init__.py importing Affine from mypkg/models.py: the digest hashed __init__.py, so
+    an edit of models.py went unseen (a review)."""
+    from kt.plugins import module_digest
+
+    (tmp_path / "reexporting").mkdir()
+    (tmp_path / "reexporting" / "__init__.py").write_text("from .models import Affine\n")
+    (tmp_path / "reexporting" / "models.py").write_text("class Affine:\n    pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module_digest.cache_clear()
+    before = module_digest("reexporting.Affine")
+    (tmp_path / "reexporting" / "models.py").write_text("class Affine:\n    pass  # edited\n")
+    module_digest.cache_clear()
+    assert before is not None and module_digest("reexporting.Affine") != before

@@ -974,6 +974,11 @@ def test_robot_names_that_read_alike_as_file_names_get_figures_of_their_own(tmp_
         assert plot.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     pngs = sorted(p.name for p in (tmp_path / "out" / "figures").glob("custom_*.png"))
     assert len(pngs) == 2 and all(p.startswith("custom_arm_v2_") for p in pngs), pngs
+    # A name that needed no change keeps it beside one that reads alike (a review).
+    write_condition(tmp_path / "clean", "custom", "scratch", scratch_rate, seeds=range(2), robot="arm_v2")
+    write_condition(tmp_path / "clean" / "b", "custom", "scratch", scratch_rate, seeds=range(2), robot="arm v2")
+    stems = [stem for stem, _ in plot.figure_jobs(report.prepare(load_all([tmp_path / "clean"]))[0])]
+    assert "custom_arm_v2" in stems and len([s for s in stems if s.startswith("custom_arm_v2_")]) == 1, stems
 
 
 def test_curves_are_the_mean_and_their_band_one_sd_with_a_skewed_seed(tmp_path):
@@ -1021,6 +1026,14 @@ def test_a_class_run_without_a_parameter_is_apart_from_one_with_it(tmp_path):
     frame, _ = report.prepare(load_all([tmp_path]))
     assert set(frame["label"]) == {"scratch explorer.model_params.ridge=null",
                                    "scratch explorer.model_params.ridge=10"}
+    # Another class without the parameter is not given it (a review): it differs by its class.
+    write_condition(tmp_path / "other", "custom", "scratch", scratch_rate, seeds=range(2))
+    for results in (tmp_path / "other").rglob("results.csv"):
+        rows = load_all([results])
+        write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
+                      config_hash="test", meta={"settings": {"explorer.model_class": "m.B"}})
+    frame, _ = report.prepare(load_all([tmp_path]))
+    assert "scratch explorer.model_class=m.B" in set(frame["label"]), set(frame["label"])
 
 
 def test_hand_made_files_may_write_nan_in_number_columns_and_plain_names_keep_their_stem(tmp_path):
