@@ -577,8 +577,9 @@ class Settings:
             data["robot"].pop("source")
         flat = _flatten(data)
         for keys, _ in self._no_effect():
-            for key in keys:
-                flat.pop(key, None)
+            for key in keys:  # a mapping's keys too (explorer.model_params.NAME)
+                for recorded in [k for k in flat if k == key or k.startswith(key + ".")]:
+                    flat.pop(recorded)
         return flat
 
     def config_hash(self) -> str:

@@ -876,6 +876,7 @@ def test_options_of_kts_model_under_a_model_of_ones_own_are_warned_of(settings_f
     assert knn.ineffective_options() == ["explorer.model_batch=4, explorer.model_params={'ridge': 2} have "
                                          "no effect with kt's nearest-neighbour model (for a model of "
                                          "one's own, explorer.model_class)"]
+    assert not any(k.startswith("explorer.model_params") for k in knn.science())  # no effect: not recorded
     big = settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine", "explorer.model_batch=500")
     assert big.ineffective_options() == [
         "explorer.model_batch=500 is more than the run's 290 goal-babbling steps: "
