@@ -165,14 +165,19 @@ def _other_code(record: dict, settings=None) -> str:
     theirs, ours = kt_record.get("sources"), sources_digest()[:16]
     if theirs is not None and theirs != ours:
         return (f" (written by other kt code, sources {theirs}, this kt's {ours}: a new "
-                "hydra.sweep.dir runs it with this code)")
+                f"{_folder_key()} runs it with this code)")
     recorded = kt_record.get("classes") if isinstance(kt_record.get("classes"), dict) else {}
     changed = [path for path, digest in (_own_classes(settings) if settings else {}).items()
                if path in recorded and recorded[path] != digest]
     if changed:
         return (f" (written by other code of {', '.join(changed)}: its module changed since; a new "
-                "hydra.sweep.dir runs it with this code)")
+                f"{_folder_key()} runs it with this code)")
     return ""
+
+
+def _folder_key() -> str:
+    """The setting that chooses this job's folder: hydra.sweep.dir in a sweep, else hydra.run.dir."""
+    return "hydra.sweep.dir" if _in_sweep() else "hydra.run.dir"
 
 
 def _file_state(path: Path):
@@ -546,8 +551,10 @@ def _check_config_files(args: list[str]) -> str | None:
                 return f"{path} cannot be read ({error}); {hint}"
             if content is not None and not isinstance(content, dict):
                 return f"{path} is not a mapping of keys to values (it holds a {type(content).__name__}); {hint}"
-            if group in (None, "experiment") or not content or "defaults" in content or "@package" in text:
-                continue  # a preset, an included piece, a file composed from others: Hydra places its keys
+            if group in (None, "experiment") or not content or "@package" in text:
+                continue  # a preset, an included piece: Hydra places its keys
+            # A file composed from others (defaults: [goal_babbling, _self_]) is checked on its own keys.
+            content = {key: value for key, value in content.items() if key != "defaults"}
             schema = OmegaConf.structured(Settings) if schema is None else schema
             for key in _dotted_keys(content):
                 unknown = _unknown_key(schema, f"{group}.{key}")

@@ -363,7 +363,7 @@ def test_results_record_the_kt_code_that_wrote_them_and_a_skip_names_other_code(
     with caplog.at_level(logging.INFO, logger="kt"):
         assert run_job_of(compose, run_dir) is None  # still skipped: the config is the same
     assert (f"(written by other kt code, sources {'0' * 16}, this kt's {sources_digest()[:16]}: a new "
-            "hydra.sweep.dir runs it with this code)") in caplog.text
+            "hydra.run.dir runs it with this code)") in caplog.text  # a single run's folder setting
 
 
 def test_a_skip_names_an_edited_class_of_ones_own(tmp_path, compose, caplog, monkeypatch):
@@ -755,7 +755,15 @@ def test_sweeps_the_basic_sweeper_cannot_run_and_wrong_types_in_a_config_dir_are
     cases = [(tmp_path, ("-m", "seed=range(0,10,0)")), (tmp_path, ("-m", "seed=interval(0,1)")),
              (tmp_path, ("-m", "seed=range(0)")),
              (tmp_path, ("--config-dir", str(tmp_path / "conf"), "schedule=short"))]
-    step, interval, empty, typed = run_driver(cases)
+    (tmp_path / "conf" / "explorer").mkdir()
+    (tmp_path / "conf" / "explorer" / "mine.yaml").write_text(
+        "defaults: [goal_babbling, _self_]\nmodel_batch: abc\n")  # composed from another: checked too
+    cases.append((tmp_path, ("--config-dir", str(tmp_path / "conf"), "explorer=mine")))
+    step, interval, empty, typed, composed = run_driver(cases)
+    assert composed.returncode == 2 and output_lines(composed) == [
+        f"kt-run: error: {tmp_path / 'conf' / 'explorer' / 'mine.yaml'}: explorer.model_batch='abc' is not "
+        "allowed: Value 'abc' of type 'str' could not be converted to Integer; mend it or move it out of "
+        "the config dir"], output_lines(composed)
     for result in (step, interval, empty, typed):
         assert result.returncode == 2 and len(output_lines(result)) == 1, output_lines(result)
     assert output_lines(step) == ["kt-run: error: seed=range(0,10,0) is not allowed: range() arg 3 must not be zero"]
