@@ -53,16 +53,18 @@ class TransferOutcome:
 def own_inverse_model(cfg, arm, rng: np.random.Generator) -> OwnInverse:
     """The inverse model of one's own that ``explorer.model_class`` names, made for ``arm`` with
     ``explorer.model_params`` (and a ``random_state`` drawn from ``rng`` if it takes one)."""
-    import random
-
     cls = cfg._model_class()
     seed = int(rng.integers(2**31 - 1))
-    # A class that draws from numpy's or Python's global generator instead of its random_state
-    # still gives the same rows for the same seed in any process.
-    np.random.seed(seed)
-    random.seed(seed)
     return OwnInverse(cls(**cfg.model_arguments(cls, arm, random_state=seed)), cfg.model_class,
                       arm.n_joints)
+
+
+def _global_random_states():
+    """numpy's and Python's global generator states, to tell whether a run drew from them."""
+    import random
+
+    state = np.random.get_state()
+    return state[1].tobytes(), state[2], random.getstate()
 
 
 def source_data(pair: RobotPair, settings: Settings, correspondences_q: np.ndarray,
@@ -368,6 +370,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
                     "clipped to a joint limit (the default is 0.05)", cfg.noise, cfg.noise)
     evaluator = Evaluator(target, model, points)
     evaluator.parametric = learner
+    states = _global_random_states() if learner is not None else None
     pending_transfer = settings.transfer.method != "none"
     outcome = None
     rows = []
@@ -386,4 +389,8 @@ def run(settings: Settings, progress=None) -> list[dict]:
         rows.append(_row(settings, when, evaluator.errors(), model, outcome))
         if progress is not None:
             progress(when, _time.perf_counter() - started)
+    if states is not None and _global_random_states() != states:  # kt draws from neither
+        log.warning("explorer.model_class=%s drew from numpy's or Python's global random generator, "
+                    "which kt does not seed: its runs do not repeat for a seed (draw from the "
+                    "random_state its constructor can take)", cfg.model_class)
     return rows

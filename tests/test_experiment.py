@@ -820,11 +820,22 @@ def test_a_model_of_ones_own_decides_the_curve(settings_for):
     ridged = quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Affine",
                                     "+explorer.model_params.ridge=1e6"))
     assert ridged[-1]["mean_error"] != affine[-1]["mean_error"]
-    for model in ("Seeded", "GlobalNoise"):  # its random_state, or numpy's global generator
-        np.random.seed(12345 + len(model))  # whatever state the process is in before the run
-        seeded = [quiet_run(settings_for(*OWN_MODEL, f"explorer.model_class=models_of_our_own.{model}",
-                                         "transfer=none", f"seed={seed}")) for seed in (0, 0, 1)]
-        assert seeded[0] == seeded[1] and seeded[0][-1]["mean_error"] != seeded[2][-1]["mean_error"]
+    seeded = [quiet_run(settings_for(*OWN_MODEL, "explorer.model_class=models_of_our_own.Seeded",
+                                     "transfer=none", f"seed={seed}")) for seed in (0, 0, 1)]
+    assert seeded[0] == seeded[1] and seeded[0][-1]["mean_error"] != seeded[2][-1]["mean_error"]
+
+
+def test_a_model_drawing_from_the_global_generator_is_warned_of(settings_for, caplog):
+    """kt seeds no global generator (a library should not): a class that draws from numpy's does
+    not repeat for a seed, and the run says so; one that draws from its random_state is quiet."""
+    for model, warned in (("GlobalNoise", True), ("Seeded", False)):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="kt"):
+            run(settings_for(*OWN_MODEL, f"explorer.model_class=models_of_our_own.{model}", "transfer=none"))
+        said = [r.getMessage() for r in caplog.records if "global random generator" in r.getMessage()]
+        assert said == ([f"explorer.model_class=models_of_our_own.{model} drew from numpy's or Python's "
+                         "global random generator, which kt does not seed: its runs do not repeat for a "
+                         "seed (draw from the random_state its constructor can take)"] if warned else [])
 
 
 def test_a_model_of_ones_own_learns_in_batches_however_the_schedule_cuts_them(settings_for):
