@@ -242,7 +242,7 @@ class GoalBabbling:
     learner: object = None
     learner_batch: int = 1
     _motor: _Block | None = field(default=None, repr=False)  # motor babbling's commands
-    _batch: _Block | None = field(default=None, repr=False)  # the parametric model's batch
+    _batch: _Block | None = field(default=None, repr=False)  # the batch of the MLP or of a model of one's own
 
     def __post_init__(self) -> None:
         # The arm's arrays, made once: kt-run calls explore() for every evaluation interval.
