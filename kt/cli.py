@@ -411,6 +411,11 @@ def _check_overrides(args: list[str]) -> str | None:
         return None  # a syntax error: Hydra explains those well
     schema = OmegaConf.structured(Settings)
     multirun = _multirun(args)
+
+    def group_options(group: str) -> list[str]:  # packaged, and those of the --config-dirs
+        return sorted(set(config_options(group)).union(
+            p.stem for folder in extra for p in (folder / group).glob("*.yaml")))
+
     for override in overrides:
         key = override.key_or_group
         if ("/" in key and override.type.name == "CHANGE" and not override.is_sweep_override()
@@ -442,8 +447,7 @@ def _check_overrides(args: list[str]) -> str | None:
         if override.is_sweep_override():
             try:
                 if glob:  # the group's options it matches (Hydra's ConfigLoader does it later)
-                    values = override.value().filter(sorted(set(config_options(key)).union(
-                        p.stem for folder in extra for p in (folder / key).glob("*.yaml"))))
+                    values = override.value().filter(group_options(key))
                 else:
                     values = list(override.sweep_iterator())
             except Exception as error:  # noqa: BLE001 - range(0,10,0): Hydra's traceback otherwise
@@ -454,8 +458,7 @@ def _check_overrides(args: list[str]) -> str | None:
             values = [override.value()]
         for value in values:
             if key in CONFIG_GROUPS:
-                options = sorted(set(config_options(key)).union(
-                    p.stem for folder in extra for p in (folder / key).glob("*.yaml")))
+                options = group_options(key)
                 if value is None:  # Hydra: "Config group override must be a string", a traceback
                     without = " (leave it out to run without a preset)" if key == "experiment" else ""
                     return (f"{key}=null is not allowed: a config group takes one of its configs "
@@ -472,7 +475,7 @@ def _check_overrides(args: list[str]) -> str | None:
     return None
 
 
-_PARAMETER_MAPS = {"explorer.model_params": "explorer", "transfer.map_params": "transfer"}
+_PARAMETER_MAPS = ("explorer.model_params", "transfer.map_params")  # keyword arguments of a class
 
 
 def _plain_parameter_override(override, extra: list[Path], args: list[str]) -> str | None:
