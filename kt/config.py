@@ -83,8 +83,10 @@ def _normalise(node: Any, key: str = "") -> None:
             kind = next(a for a in typing.get_args(kind) if a is not type(None))
         if value is None and optional:
             continue
-        if f.name in ("model_class", "map_class") and isinstance(value, type):  # the class itself
-            value = f"{value.__module__}.{value.__qualname__}"
+        if f.name in ("model_class", "map_class"):  # the class itself names its import path
+            value = _class_path(name, value)
+        if f.name in ("model_params", "map_params") and isinstance(value, typing.Mapping):
+            value = _plain(value)  # numpy values and tuples as kt-run's composed lists and numbers
         if dataclasses.is_dataclass(kind):
             if isinstance(value, typing.Mapping):
                 try:
@@ -113,6 +115,32 @@ def _normalise(node: Any, key: str = "") -> None:
         elif f.name == "joint_limits" and isinstance(value, list):
             value = [p.tolist() if hasattr(p, "tolist") else list(p) if isinstance(p, tuple) else p for p in value]
         setattr(node, f.name, value)
+
+
+def _class_path(key: str, value: Any) -> Any:
+    """``explorer.model_class`` / ``transfer.map_class`` as an import path: a class given itself
+    becomes ``module.Class``; None and strings stay; anything else is one ConfigError."""
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, type):
+        _check("." not in value.__qualname__, key, value, "a nested or local class has no import "
+               "path: define it at a module's top level")
+        return f"{value.__module__}.{value.__qualname__}"
+    _check(False, key, value, "it must be an import path (package.module.Class) or the class itself")
+
+
+def _plain(value: Any) -> Any:
+    """A class's parameters as plain Python: numpy arrays and numbers as lists and numbers,
+    tuples as lists, mappings as dicts (they hash and record as kt-run's composed values)."""
+    import typing
+
+    if isinstance(value, typing.Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):  # numpy arrays, scalars
+        return _plain(value.tolist())
+    return value
 
 
 @dataclass
@@ -238,6 +266,7 @@ class ExplorerConfig:
         """The class explorer.model_class names (imported; ConfigError if it cannot be)."""
         from kt.plugins import import_class
 
+        self.model_class = _class_path("explorer.model_class", self.model_class)
         try:
             return import_class(self.model_class, ("predict(x)", "partial_fit(q, x)"),
                                 "the inverse model class")
@@ -341,6 +370,7 @@ class TransferConfig:
         """The class transfer.map_class names (imported; ConfigError if it cannot be)."""
         from kt.transfer import map_class
 
+        self.map_class = _class_path("transfer.map_class", self.map_class)
         try:
             return map_class(self.method, self.map_class)
         except ValueError as error:

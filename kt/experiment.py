@@ -345,6 +345,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
     cfg = settings.explorer
     model = NearestNeighbourInverse(k=cfg.k, weights=cfg.weights,
                                     transfer_weight=settings.transfer.weight)
+    states = _global_random_states() if cfg.model_class else None  # before its constructor runs
     learner = own_inverse_model(cfg, target, model_rng) if cfg.model_class else None
     explorer = GoalBabbling.create(target, model, explorer_rng, noise=cfg.noise,
                                    goal_region=cfg.goal_region, goal_cell=cfg.goal_cell,
@@ -370,7 +371,6 @@ def run(settings: Settings, progress=None) -> list[dict]:
                     "clipped to a joint limit (the default is 0.05)", cfg.noise, cfg.noise)
     evaluator = Evaluator(target, model, points)
     evaluator.parametric = learner
-    states = _global_random_states() if learner is not None else None
     pending_transfer = settings.transfer.method != "none"
     outcome = None
     rows = []

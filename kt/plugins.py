@@ -3,6 +3,7 @@ or an inverse model (``explorer.model_class``). Importing one and making its key
 
 from __future__ import annotations
 
+import copy
 import functools
 import importlib
 import inspect
@@ -34,7 +35,7 @@ def import_class(path: str, methods: tuple[str, ...], what: str) -> type:
 def class_arguments(cls: type, params: dict, **offered) -> dict:
     """A class's keyword arguments: ``params``, plus each of ``offered`` (``motor_dims``,
     ``random_state``, ...) that its constructor's signature names and ``params`` does not set."""
-    arguments = dict(params)
+    arguments = copy.deepcopy(dict(params))  # a constructor that changes a list changes no setting
     try:
         accepted = inspect.signature(cls).parameters
     except (TypeError, ValueError):

@@ -91,3 +91,24 @@ class GlobalNoise(Affine):
 
     def predict(self, x):
         return super().predict(x) + np.random.normal(0.0, 0.01, (len(x), self.d))
+
+
+class GlobalInit(Affine):
+    """Draws its starting weights from numpy's global generator in its constructor."""
+
+    def __init__(self, joint_limits):
+        super().__init__(joint_limits)
+        self.jitter = np.random.standard_normal()
+
+
+class Appends(Affine):
+    """Changes the list it is given."""
+
+    def __init__(self, joint_limits, widths=(1,)):
+        super().__init__(joint_limits)
+        widths.append(len(widths))
+
+
+class Outer:
+    class Nested(Affine):
+        pass

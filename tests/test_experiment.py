@@ -828,7 +828,7 @@ def test_a_model_of_ones_own_decides_the_curve(settings_for):
 def test_a_model_drawing_from_the_global_generator_is_warned_of(settings_for, caplog):
     """kt seeds no global generator (a library should not): a class that draws from numpy's does
     not repeat for a seed, and the run says so; one that draws from its random_state is quiet."""
-    for model, warned in (("GlobalNoise", True), ("Seeded", False)):
+    for model, warned in (("GlobalNoise", True), ("GlobalInit", True), ("Seeded", False)):
         caplog.clear()
         with caplog.at_level("WARNING", logger="kt"):
             run(settings_for(*OWN_MODEL, f"explorer.model_class=models_of_our_own.{model}", "transfer=none"))
@@ -950,3 +950,26 @@ def test_forgetting_measures_the_radius_in_joint_ranges():
         _random_steps_after_transfer(q_store, active, 1, 2, lower, upper, np.array([1.0, 1.0]), 1.0,
                                      0.0, 0, f.tree, f.active, f.index, f.radius)
         assert active[0] == (0 if retired else 1), offset
+
+
+def test_a_model_classs_parameters_and_class_from_python_are_kt_runs(settings_for):
+    """From a Python probe: numpy values in model_params hashed through str() (another hash than
+    kt-run's lists); a constructor that appends to its list changed the settings; a nested
+    class, an int or a module as model_class gave garbled errors or a pickling TypeError."""
+    from models_of_our_own import Affine, Outer
+
+    from kt.config import ConfigError, Settings
+
+    lists = Settings(explorer={"model_class": Affine, "model_params": {"ridge": 1.0, "w": [1, 2]}})
+    arrays = Settings(explorer={"model_class": Affine, "model_params": {"ridge": np.float32(1.0),
+                                                                        "w": np.array([1, 2])}})
+    assert arrays.config_hash() == lists.config_hash() and arrays.science() == lists.science()
+    settings = Settings(explorer={"model_class": "models_of_our_own.Appends",
+                                  "model_params": {"widths": [1, 1]}},
+                        schedule={"duration": 60.0, "eval_every": 30.0, "transfer_at": 30.0})
+    quiet_run(settings)
+    assert settings.explorer.model_params == {"widths": [1, 1]}
+    for value, message in ((Outer.Nested, "a nested or local class has no import path"),
+                           (3, "it must be an import path"), (np, "it must be an import path")):
+        with pytest.raises(ConfigError, match=message):
+            Settings(explorer={"model_class": value}).config_hash()
