@@ -129,6 +129,17 @@ def _class_path(key: str, value: Any) -> Any:
     _check(False, key, value, "it must be an import path (package.module.Class) or the class itself")
 
 
+def _check_made(key: str, params: dict, path: str, cls: type, arguments: dict) -> None:
+    """Make ``cls(**arguments)`` as a run will; one ConfigError naming ``key`` (the class's
+    parameters, ``params``) if its constructor fails."""
+    try:
+        cls(**arguments)
+    except Exception as error:
+        name = key.rpartition(".")[2]
+        raise ConfigError(f"{key}={dict(params)!r} is not allowed: {path}(**{name}) failed: "
+                          f"{type(error).__name__}: {error}") from None
+
+
 def _plain(value: Any) -> Any:
     """A class's parameters as plain Python: numpy arrays and numbers as lists and numbers,
     tuples as lists, mappings as dicts (they hash and record as kt-run's composed values)."""
@@ -247,12 +258,8 @@ class ExplorerConfig:
         if self.model_class is None:
             return
         cls = self._model_class()
-        try:
-            cls(**self.model_arguments(cls, arm, random_state=0))
-        except Exception as error:
-            raise ConfigError(f"explorer.model_params={dict(self.model_params)!r} is not allowed: "
-                              f"{self.model_class}(**model_params) failed: {type(error).__name__}: "
-                              f"{error}") from None
+        _check_made("explorer.model_params", self.model_params, self.model_class, cls,
+                    self.model_arguments(cls, arm, random_state=0))
 
     def model_arguments(self, cls: type, arm: PlanarArm, random_state: int) -> dict:
         """``model_params``, plus ``joint_limits`` (a list of [lower, upper] radians), ``reach``
@@ -359,12 +366,8 @@ class TransferConfig:
         if self.method == "none" or self.map_class is None:
             return
         cls = self._map_class()
-        try:
-            cls(**map_arguments(cls, self.map_params, motor_dims, random_state=0))
-        except Exception as error:
-            raise ConfigError(f"transfer.map_params={dict(self.map_params)!r} is not allowed: "
-                              f"{self.map_class}(**map_params) failed: {type(error).__name__}: "
-                              f"{error}") from None
+        _check_made("transfer.map_params", self.map_params, self.map_class, cls,
+                    map_arguments(cls, self.map_params, motor_dims, random_state=0))
 
     def _map_class(self) -> type:
         """The class transfer.map_class names (imported; ConfigError if it cannot be)."""

@@ -11,8 +11,8 @@ import inspect
 
 def import_class(path: str, methods: tuple[str, ...], what: str) -> type:
     """The class at ``path`` (``package.module.Class``), which must have ``methods`` (given as
-    calls, ``"fit(z_source, z_target)"``); ValueError in one sentence naming what is wrong otherwise. ``what`` says what the class is for ("the map
-    class", "the inverse model class")."""
+    calls, ``"fit(z_source, z_target)"``); ValueError in one sentence naming what is wrong
+    otherwise. ``what`` says what the class is for ("the map class", "the inverse model class")."""
     module_name, _, class_name = str(path).rpartition(".")
     if not module_name or not class_name:
         raise ValueError(f"{path!r} is not an import path of a class (give package.module.Class, "
