@@ -5,7 +5,9 @@ The schedule: goal babbling of the target from an empty model for ``schedule.dur
 unless ``transfer.method`` is ``none``, guided exploration and transfer (Algorithm 1) at
 ``schedule.transfer_at``: the target's own samples so far are replayed on the source, a domain map
 is learned from the pairs, source data mapped through it is inserted into the target's model, and
-the target goes on babbling. An evaluation at the transfer time sees the model after the transfer.
+the target goes on babbling. An evaluation at the transfer time sees the model after the transfer;
+its row also holds the same evaluation of the model just before the transfer
+(``reaching_rate_before_transfer``, ``mean_error_before_transfer``), the step the curve takes there.
 
 Random streams: one ``SeedSequence(seed)`` spawns the explorer's streams and the transfer's, so a
 transfer run and its scratch twin see the same exploration noise and goals.
@@ -248,8 +250,11 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
     )
 
 
-def _row(settings: Settings, when: float, errors: np.ndarray, model, outcome) -> dict:
+def _row(settings: Settings, when: float, errors: np.ndarray, model, outcome, before=None) -> dict:
+    """One results.csv row; ``before``: the errors of the model just before a transfer made at
+    ``when`` (None on every other row)."""
     has_transfer = settings.transfer.method != "none"
+    tolerance = settings.evaluation.tolerance
     return {
         "label": settings.run_label,
         "robot": settings.robot.name,
@@ -258,13 +263,15 @@ def _row(settings: Settings, when: float, errors: np.ndarray, model, outcome) ->
         "threshold": settings.transfer.threshold if has_transfer else None,
         "seed": settings.seed,
         "time": when,
-        "reaching_rate": reaching_rate(errors, settings.evaluation.tolerance),
+        "reaching_rate": reaching_rate(errors, tolerance),
         "mean_error": float(errors.mean()),
         "n_own": model.count(0),
         "n_transferred": model.count(TRANSFERRED),
         "transfer_accuracy": outcome.accuracy if outcome else None,
         "reuse_fraction": outcome.reuse_fraction if outcome else None,
         "experiment": settings.experiment,
+        "reaching_rate_before_transfer": None if before is None else reaching_rate(before, tolerance),
+        "mean_error_before_transfer": None if before is None else float(before.mean()),
     }
 
 
@@ -380,13 +387,16 @@ def run(settings: Settings, progress=None) -> list[dict]:
         explorer.explore(cfg.samples_by(seconds) - explorer.n_own)
 
     for when in settings.schedule.evaluation_times():
+        before = None
         if pending_transfer and settings.schedule.transfer_at <= when:
             explore_until(settings.schedule.transfer_at)
+            if when - settings.schedule.transfer_at <= 1e-9:  # an evaluation at the transfer time:
+                before = evaluator.errors()  # its row holds the model's state just before it too
             outcome = transfer(pair, model, settings, transfer_rng, explorer)
             evaluator.parametric = explorer.learner or explorer.parametric
             pending_transfer = False
         explore_until(when)
-        rows.append(_row(settings, when, evaluator.errors(), model, outcome))
+        rows.append(_row(settings, when, evaluator.errors(), model, outcome, before))
         if progress is not None:
             progress(when, _time.perf_counter() - started)
     if states is not None and _global_random_states() != states:  # kt draws from neither

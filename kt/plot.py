@@ -30,6 +30,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -143,7 +144,8 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     colors = {**_qualitative_colors(others), **(colors or {}), report.REFERENCE: "black"}
     # Past tab20's 20 colours they come round again: dashed the second time, dotted the third.
     styles = {**{lab: ("-", "--", ":")[(i // 20) % 3] for i, lab in enumerate(others)}, **(styles or {})}
-    stats = report.curve_stats(frame, experiment, robot)
+    stats = _with_transfer_steps(report.curve_stats(frame, experiment, robot),
+                                 report.before_transfer_stats(frame, experiment, robot))
     counts = [int(table.at[label, "seeds"]) for label in labels]
     names = [label if n == max(counts) else f"{label} (n={n})" for label, n in zip(labels, counts)]
     # Many curves, or long names (variants: 'lpa@180 explorer.k=5'), get the legend beside the axes.
@@ -156,7 +158,7 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     figure = _new_figure(width, max(4.8, 0.22 * len(labels) / columns + 1.2))
     ax = figure.add_subplot()
     for label, name in zip(labels, names):  # "(n=N)": an under-seeded condition
-        curve = stats[stats["label"] == label].sort_values("time")
+        curve = stats[stats["label"] == label]
         spread = curve["std"].fillna(0.0)
         ax.plot(curve["time"], curve["mean"], color=colors[label], lw=1.8,
                 ls=(styles or {}).get(label, "-"), label=name)
@@ -176,6 +178,18 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncols=columns) if many else dict(loc="best")
     ax.legend(title=_band_title(counts), fontsize="small", title_fontsize="small", **where)
     return figure
+
+
+def _with_transfer_steps(stats, before):
+    """``curve_stats`` rows in time order, with a row just before each transfer's evaluation for
+    the model before it (``before_transfer_stats``), so a curve rises at the transfer time as the
+    paper's do ("boosted instantly") instead of sloping from the evaluation before. Only where
+    every seed of that evaluation has the value: a mean over other seeds would be a false step."""
+    merged = stats.merge(before, on=["label", "time"], how="inner", suffixes=("", "_before"))
+    steps = merged[merged["n_before"] == merged["n"]]
+    steps = steps.assign(mean=steps["mean_before"], std=steps["std_before"])[stats.columns]
+    both = pd.concat([steps.assign(_after=0), stats.assign(_after=1)], ignore_index=True)
+    return both.sort_values(["label", "time", "_after"], kind="stable").drop(columns="_after")
 
 
 def _transfer_curve_figure(frame, experiment, transfer, title) -> Figure | None:

@@ -445,6 +445,19 @@ def curve_stats(frame, experiment, robot=None, column="reaching_rate") -> pd.Dat
     return stats.reset_index()
 
 
+def before_transfer_stats(frame, experiment, robot=None, column="reaching_rate") -> pd.DataFrame:
+    """Mean, s.d. and seed count of ``column`` just before each label's transfer, per label and
+    time: the ``*_before_transfer`` values of the rows at a transfer time. Same columns as
+    ``curve_stats``; no row for a label without them (scratch, a transfer between two
+    evaluations, or results of a kt older than these columns)."""
+    rows, before = _select(frame, experiment, robot), f"{column}_before_transfer"
+    if before not in rows.columns:  # a frame made by hand without it
+        return pd.DataFrame(columns=["label", "time", "mean", "std", "n"])
+    stats = rows.groupby(["label", "time"])[before].agg(
+        mean="mean", std="std", n="count")
+    return stats[stats["n"] > 0].reset_index()
+
+
 def rate_at(frame, experiment, label, time, robot=None, column="reaching_rate"):
     """``(mean, sd, n, actual_time)`` of ``column`` at the latest evaluation at or before
     ``time``, or None when the label or the time is absent, or ``time`` is past the label's last

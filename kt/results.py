@@ -39,7 +39,12 @@ COLUMNS = (
     "transfer_accuracy",
     "reuse_fraction",
     "experiment",
+    "reaching_rate_before_transfer",
+    "mean_error_before_transfer",
 )
+# Columns a results.csv of an older kt lacks: read as empty. On the row at the transfer time they
+# hold the same evaluation of the model just before the transfer (the curve's instant step).
+ADDED_COLUMNS = ("reaching_rate_before_transfer", "mean_error_before_transfer")
 
 # pandas' default missing-value words (read_csv's na_values), for the number columns.
 _NA_WORDS = ["", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND", "1.#QNAN",
@@ -56,6 +61,8 @@ NUMERIC_COLUMNS = (
     "n_transferred",
     "transfer_accuracy",
     "reuse_fraction",
+    "reaching_rate_before_transfer",
+    "mean_error_before_transfer",
 )
 
 # What kt-run can write in each numeric column: a value outside is an edited or foreign file.
@@ -63,7 +70,8 @@ _RANGES = (
     ("seed", 0, math.inf), ("time", 0, math.inf), ("transfer_at", 0, math.inf),
     ("threshold", 0, math.inf), ("reaching_rate", 0, 1), ("mean_error", 0, math.inf),
     ("n_own", 0, math.inf), ("n_transferred", 0, math.inf), ("transfer_accuracy", 0, 1),
-    ("reuse_fraction", 0, 1),
+    ("reuse_fraction", 0, 1), ("reaching_rate_before_transfer", 0, 1),
+    ("mean_error_before_transfer", 0, math.inf),
 )
 
 
@@ -105,15 +113,16 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def results_text(rows) -> str:
-    """The text of a results.csv holding ``rows`` (dicts with the schema's columns)."""
+    """The text of a results.csv holding ``rows`` (dicts with the schema's columns; the
+    ``ADDED_COLUMNS`` may be left out, as empty)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
     for row in rows:
-        missing = set(COLUMNS) - set(row)
+        missing = set(COLUMNS) - set(row) - set(ADDED_COLUMNS)
         if missing:
             raise ResultsError(f"a results row lacks the columns {sorted(missing)}")
-        writer.writerow([_format(row[c]) for c in COLUMNS])
+        writer.writerow([_format(row.get(c)) for c in COLUMNS])
     return buffer.getvalue()
 
 
@@ -168,6 +177,9 @@ def read_results(path) -> pd.DataFrame:
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None
+    for column in ADDED_COLUMNS:
+        if column not in frame.columns:
+            frame[column] = math.nan
     missing = [c for c in COLUMNS if c not in frame.columns]
     if missing:
         raise ResultsError(f"{path}: missing columns {missing}")

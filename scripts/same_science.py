@@ -6,27 +6,52 @@ compare:
 
     python scripts/same_science.py OLD_OUT NEW_OUT
 
-Every `results.csv` below OLD_OUT/runs must exist below NEW_OUT/runs with the same bytes. Prints
-one line per difference and a summary; exits 1 if anything differs or is missing.
+Every `results.csv` below OLD_OUT/runs must exist below NEW_OUT/runs with the same bytes. A
+new file may add columns the old one lacks (a kt that records more): then every cell of the old
+file's columns must be the same text, row for row, and the added columns are named. Prints one
+line per difference and a summary; exits 1 if anything differs or is missing.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import sys
 from pathlib import Path
 
 
-def compare(old: Path, new: Path) -> tuple[int, list[str]]:
+def _same_in_old_columns(old: bytes, new: bytes) -> tuple[bool, list[str]]:
+    """Whether ``new`` holds ``old``'s columns cell for cell; the columns it adds."""
+    old_rows = list(csv.reader(io.StringIO(old.decode(), newline="")))
+    new_rows = list(csv.reader(io.StringIO(new.decode(), newline="")))
+    if not old_rows or not new_rows or len(old_rows) != len(new_rows):
+        return False, []
+    header, added = new_rows[0], [c for c in new_rows[0] if c not in old_rows[0]]
+    if any(c not in header for c in old_rows[0]):
+        return False, added
+    where = [header.index(c) for c in old_rows[0]]
+    same = all(len(b) == len(header) and [b[i] for i in where] == a
+               for a, b in zip(old_rows[1:], new_rows[1:]))
+    return same, added
+
+
+def compare(old: Path, new: Path) -> tuple[int, list[str], set[str]]:
     files = sorted(p.relative_to(old) for p in (old / "runs").rglob("results.csv"))
-    problems = []
+    problems, added = [], set()
     for rel in files:
         other = new / rel
         if not other.is_file():
             problems.append(f"missing: {other}")
-        elif other.read_bytes() != (old / rel).read_bytes():
+            continue
+        old_bytes, new_bytes = (old / rel).read_bytes(), other.read_bytes()
+        if new_bytes == old_bytes:
+            continue
+        same, columns = _same_in_old_columns(old_bytes, new_bytes)
+        added.update(columns)
+        if not same or not columns:
             problems.append(f"differs: {rel}")
-    return len(files), problems
+    return len(files), problems, added
 
 
 def main(argv=None) -> int:
@@ -34,13 +59,17 @@ def main(argv=None) -> int:
     parser.add_argument("old", type=Path)
     parser.add_argument("new", type=Path)
     args = parser.parse_args(argv)
-    count, problems = compare(args.old, args.new)
+    count, problems, added = compare(args.old, args.new)
     if count == 0:
         print(f"same_science: no results.csv below {args.old / 'runs'}", file=sys.stderr)
         return 1
     for line in problems:
         print(line)
-    print(f"same_science: {count - len(problems)} of {count} results.csv byte-identical")
+    if added:
+        print(f"same_science: {count - len(problems)} of {count} results.csv identical in the old "
+              f"files' columns, every cell; the new files add {', '.join(sorted(added))}")
+    else:
+        print(f"same_science: {count - len(problems)} of {count} results.csv byte-identical")
     return 1 if problems else 0
 
 

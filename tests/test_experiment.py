@@ -67,6 +67,21 @@ def test_a_transfer_between_evaluations_happens_at_its_own_time(settings_for):
                                   "schedule.transfer_at=45"))
     assert [r["n_transferred"] > 0 for r in rows] == [False, False, True, True]
     assert [r["n_own"] for r in rows] == [0, 30, 60, 90]
+    # No evaluation at 45 s, so no row holds the model just before the transfer.
+    assert all(r["reaching_rate_before_transfer"] is None for r in rows)
+
+
+def test_the_transfer_row_holds_the_evaluation_just_before_it_which_is_the_scratch_twins(settings_for):
+    """The curve's step at the transfer: the same evaluation of the model before it. Before the
+    transfer a run explores exactly as its scratch twin, so the two must agree to the bit."""
+    common = ("schedule.duration=90", "schedule.eval_every=30", "seed=4")
+    rows = quiet_run(settings_for(*common, "schedule.transfer_at=60"))
+    twin = quiet_run(settings_for(*common, "transfer=none"))
+    before = [(r["reaching_rate_before_transfer"], r["mean_error_before_transfer"]) for r in rows]
+    assert before[:2] == [(None, None)] * 2 and before[3] == (None, None)
+    assert before[2] == (twin[2]["reaching_rate"], twin[2]["mean_error"])
+    assert rows[2]["n_transferred"] > 0 and rows[2]["mean_error"] != twin[2]["mean_error"]
+    assert all(r["reaching_rate_before_transfer"] is None for r in twin)
 
 
 def test_a_transfer_at_the_last_evaluation(settings_for):

@@ -32,12 +32,14 @@ def rows_for(experiment, label, seed, rate, *, robot="two_link", transfer="none"
     rows = []
     for t in times:
         after = transfer_at is not None and t >= transfer_at
+        at = transfer_at is not None and t == transfer_at  # kt-run's row: the twin's rate before
         rows.append(dict(
             label=label, robot=robot, transfer=transfer, transfer_at=transfer_at,
             threshold=threshold, seed=seed, time=t, reaching_rate=rate(t, seed),
             mean_error=0.02, n_own=int(t), n_transferred=500 if after else 0,
             transfer_accuracy=accuracy if after else None, reuse_fraction=reuse if after else None,
-            experiment=experiment))
+            experiment=experiment, reaching_rate_before_transfer=scratch_rate(t, seed) if at else None,
+            mean_error_before_transfer=0.03 if at else None))
     return rows
 
 
@@ -102,7 +104,8 @@ def plotted(tmp_path_factory):
     for path in bad.values():
         path.parent.mkdir(parents=True)
     bad["bytes"].write_bytes(bytes(range(256)) * 4)
-    bad["column"].write_text("\n".join(",".join(line.split(",")[:-1]) for line in good) + "\n")
+    # Without its last three columns (experiment, and the two an older kt lacked too).
+    bad["column"].write_text("\n".join(",".join(line.split(",")[:-3]) for line in good) + "\n")
     bad["truncated"].write_text("\n".join(good[:5]) + "\n" + good[5][:12] + "\n")
     out = runs.parent / "out"
     err = io.StringIO()
@@ -373,7 +376,8 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     from kt.results import COLUMNS, ResultsError, read_results, write_results
 
     rows = [{c: None for c in COLUMNS} | {"label": "scratch", "seed": 0, "time": float(t), "reaching_rate": 0.5,
-                                          "mean_error": 0.1, "experiment": "custom"} for t in range(3)]
+                                          "mean_error": 0.1, "experiment": "custom",
+                                          "mean_error_before_transfer": 0.25} for t in range(3)]
     path = write_results(tmp_path, rows, config_hash="test")
     assert len(read_results(path)) == 3
     whole = path.read_text()
@@ -383,9 +387,9 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     path.write_text(whole[:len(whole) - 8])  # the last row cut in the middle
     with pytest.raises(ResultsError, match=r"line 4 has \d+ fields, the header \d+"):
         read_results(path)
-    # Cut inside the last field (experiment ``custom`` read ``cus``, a made-up preset), or edited
-    # by hand within range: the checksum results.json recorded tells.
-    assert whole.endswith(",custom\n")
+    # Cut inside the last field (0.25 read 0.), or edited by hand within range: the checksum
+    # results.json recorded tells.
+    assert whole.endswith(",0.25\n")
     for damaged in (whole[:-4], whole.replace("0.5,0.1", "0.9,0.1", 1)):
         path.write_text(damaged)
         with pytest.raises(ResultsError, match=r"its bytes differ from the checksum results.json beside it"):
@@ -542,6 +546,15 @@ def test_same_science_script_tells_identical_from_changed_and_missing_results(tm
         return done.returncode, done.stdout
 
     assert run() == (0, "same_science: 2 of 2 results.csv byte-identical\n")
+    # A kt that records more: the old columns the same, cell for cell, and the added one named.
+    b = tmp_path / "new" / "runs" / "fig3b" / "b" / "results.csv"
+    b.write_text("time,reaching_rate,extra\n0,0.2,7\n")
+    assert run() == (0, "same_science: 2 of 2 results.csv identical in the old files' columns, "
+                        "every cell; the new files add extra\n")
+    b.write_text("time,reaching_rate,extra\n0,0.25,7\n")
+    assert run()[0] == 1
+    b.write_text("time,extra\n0,7\n")  # an old column gone
+    assert run()[0] == 1
     (tmp_path / "new" / "runs" / "fig3b" / "b" / "results.csv").write_text("time,reaching_rate\n0,0.3\n")
     code, out = run()
     assert code == 1 and "differs: runs/fig3b/b/results.csv" in out
@@ -603,9 +616,47 @@ def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
     for label, line in lines.items():
         rows = frame[(frame["experiment"] == "fig3b") & (frame["label"] == label)]
         mean = rows.groupby("time")["reaching_rate"].mean()
-        np.testing.assert_allclose(line.get_xdata(), mean.index)
-        np.testing.assert_allclose(line.get_ydata(), mean.to_numpy())
+        before = rows.groupby("time")["reaching_rate_before_transfer"].mean().dropna()
+        # At the transfer the curve steps up at once, from the model before it to the one after.
+        x, y = [], []
+        for t, value in mean.items():
+            if t in before.index:
+                x.append(t), y.append(before[t])
+            x.append(t), y.append(value)
+        assert len(x) == len(mean) + (label != report.REFERENCE)
+        np.testing.assert_allclose(line.get_xdata(), x)
+        np.testing.assert_allclose(line.get_ydata(), y)
     assert lines[report.REFERENCE].get_color() == "black"
+    step = lines["lpa@180"]
+    at = np.flatnonzero(step.get_xdata() == 180.0)
+    assert len(at) == 2 and step.get_ydata()[at[1]] - step.get_ydata()[at[0]] == pytest.approx(0.2)
+
+
+def test_results_of_an_older_kt_without_the_before_transfer_columns_plot_as_a_slope(tmp_path):
+    """A results.csv written before the two columns existed reads with them empty; its curve
+    goes straight from one evaluation to the next. So does a mean whose seeds do not all have
+    the value (one seed's file from an older kt): a step there would be a false one."""
+    from kt.results import ADDED_COLUMNS, read_results
+
+    write_condition(tmp_path, "custom", "lpa@180", transfer_rate(180.0, 0.2, 0.2), transfer="lpa",
+                    transfer_at=180.0, seeds=range(2), split_seeds=True)
+    older = tmp_path / "custom" / "lpa@180" / "seed1"
+    lines = (older / "results.csv").read_text().splitlines()
+    (older / "results.csv").write_text(
+        "\n".join(",".join(line.split(",")[:-len(ADDED_COLUMNS)]) for line in lines) + "\n")
+    (older / "results.json").unlink()  # its checksum is of the longer file
+    frame = read_results(older / "results.csv")
+    assert frame[list(ADDED_COLUMNS)].isna().all().all() and len(frame) == len(lines) - 1
+
+    def times(frame):
+        line = next(l for l in plot.learning_curves(frame, "custom", "t").axes[0].get_lines()
+                    if l.get_label() == "lpa@180")
+        return list(line.get_xdata())
+
+    both, _ = report.prepare(load_all([tmp_path]))
+    assert times(both) == TWO_LINK_TIMES
+    alone, _ = report.prepare(load_all([tmp_path / "custom" / "lpa@180" / "seed0"]))
+    assert times(alone).count(180.0) == 2
 
 
 def test_a_paper_preset_run_on_another_robot_is_kept_out_of_the_papers_figure_and_claims(tmp_path):
