@@ -337,6 +337,22 @@ def _warn_if_coarse_goal_cells(settings, arm) -> None:
                     "default 0.02 m, follow its shape)", cfg.goal_cell, arm.reach)
 
 
+def _warn_if_fine_goal_cells(settings, region) -> None:
+    """Cells finer than the joint grid the workspace region comes from can fill: gaps inside it
+    where no goal falls (more than 5 % of its cells), or most cells around a grid position of their
+    own (the rule of the evaluation.spacing warning)."""
+    if settings.explorer.goal_region != "workspace":
+        return
+    cells, gaps = len(region.cell_corners), region.gap_fraction()
+    if gaps > 0.05 or cells > region.positions // 2:
+        how = (f"{100 * gaps:.0f} % as many empty cells again lie inside it, gaps where no goal falls"
+               if gaps > 0.05 else f"its {cells} cells hold about one grid position each, so goals "
+               "fall only around the positions")
+        log.warning("explorer.goal_cell=%g m is finer than the joint grid the workspace goal region "
+                    "comes from (%d positions) can fill: %s (cells of a centimetre or more, the "
+                    "default 0.02 m, fill it)", settings.explorer.goal_cell, region.positions, how)
+
+
 def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns). Checks the
     settings first (``Settings.validate``: a ConfigError naming the bad value), as kt-run does."""
@@ -371,6 +387,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
     _warn_if_trivial_tolerance(target, settings.evaluation.tolerance)
     _warn_if_degrees(pair)
     _warn_if_coarse_goal_cells(settings, target)
+    _warn_if_fine_goal_cells(settings, explorer.region)
     if settings.transfer.method != "none":
         _warn_if_source_limits_narrower(pair)
     if cfg.noise > WIDE_NOISE:

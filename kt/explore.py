@@ -89,11 +89,25 @@ class GoalRegion:
         self.kind, self.cell = kind, cell
         per_joint = per_joint or grid_per_joint({1: 2000, 2: 300}.get(arm.n_joints, 64), arm.n_joints)
         reachable = arm.forward(arm.joint_grid(per_joint))
+        self.positions = len(reachable)
         self.low = reachable.min(axis=0)
         self.high = reachable.max(axis=0)
         if kind == "workspace":
             cells = np.unique(np.floor(reachable / cell).astype(np.int64), axis=0)
             self.cell_corners = cells * cell
+
+    def gap_fraction(self) -> float:
+        """Empty cells inside the workspace region (all four neighbours drawn from), per cell
+        drawn from: about 0 when the joint grid fills the cells, more when they are finer than its
+        positions lie apart (0 for the box)."""
+        if self.kind != "workspace":
+            return 0.0
+        cells = np.round(self.cell_corners / self.cell).astype(np.int64)
+        cells -= cells.min(axis=0) - 1
+        drawn = np.zeros(cells.max(axis=0) + 2, dtype=bool)
+        drawn[cells[:, 0], cells[:, 1]] = True
+        inside = drawn[:-2, 1:-1] & drawn[2:, 1:-1] & drawn[1:-1, :-2] & drawn[1:-1, 2:]
+        return float((inside & ~drawn[1:-1, 1:-1]).sum() / len(cells))
 
     def goals(self, uniforms: np.ndarray) -> np.ndarray:
         """Map rows of m+1 uniforms in [0, 1) to goals (n, m)."""

@@ -637,6 +637,28 @@ def test_limits_in_degrees_and_goal_cells_larger_than_the_arm_are_named_in_warni
         "its shape)"], said
 
 
+def test_goal_cells_finer_than_the_joint_grid_fills_are_named_in_a_warning(settings_for, caplog):
+    """A 3 mm cell left 15 % as many gaps again inside the two-link workspace region and a 1 mm
+    cell held one grid position each, both without a word; 5 mm cells fill it."""
+    from kt.explore import GoalRegion
+    from kt.robots import load_pair
+
+    arm = load_pair("two_link").target
+    assert GoalRegion(arm, "workspace", 0.005).gap_fraction() == 0.0
+    assert GoalRegion(arm, "workspace", 0.003).gap_fraction() > 0.1
+    assert GoalRegion(arm, "box").gap_fraction() == 0.0
+    with caplog.at_level("WARNING", logger="kt"):
+        run(settings_for(*SCRATCH, "explorer.goal_region=workspace", "explorer.goal_cell=0.005"))
+        assert not caplog.records
+        for cell in (0.003, 0.001):
+            run(settings_for(*SCRATCH, "explorer.goal_region=workspace", f"explorer.goal_cell={cell}"))
+    said = [r.getMessage() for r in caplog.records]
+    assert len(said) == 2, said
+    start = "m is finer than the joint grid the workspace goal region comes from (90000 positions) can fill: "
+    assert said[0].startswith("explorer.goal_cell=0.003 " + start + "15 % as many empty cells again")
+    assert said[1].startswith("explorer.goal_cell=0.001 " + start + "its 90000 cells hold about one grid")
+
+
 def test_run_in_python_checks_its_settings_as_kt_run_does():
     """kt.experiment.run(Settings(...)) ran a negative noise and a transfer after the end (labelled
     lpa@400, nothing transferred) without a word."""
