@@ -25,7 +25,7 @@ from kt import __version__
 from kt.config import ConfigError, register_schemas, settings_from_config
 from kt.numba_cache import sources_digest
 from kt.results import (RESULTS_NAME, atomic_write_text, completed_config_hash, read_record, results_text,
-                        write_results)
+                        same_cells, write_results)
 from kt.sweep import JOB_SKIPPED
 
 log = logging.getLogger("kt")
@@ -339,7 +339,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     if _file_state(results) != state_before:
         _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
               "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
-    if suspect is not None and suspect != results_text(rows).encode():
+    if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
         # A damaged file (perhaps edited by hand), or not this job's interrupted write after all
         # (a copied file with the same label, seed and length): kept beside the new results.
         kept = results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}")

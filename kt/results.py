@@ -126,6 +126,24 @@ def results_text(rows) -> str:
     return buffer.getvalue()
 
 
+def same_cells(old: bytes, new: bytes) -> tuple[bool, list[str]]:
+    """Whether results.csv text ``new`` holds every column of ``old`` with the same text in every
+    cell, row for row; and the columns ``new`` adds (a file of an older kt against this kt's
+    rewrite of it: the same rows, two columns more)."""
+    old_rows, new_rows = (list(csv.reader(io.StringIO(data.decode(errors="replace"), newline="")))
+                          for data in (old, new))
+    if not old_rows or not new_rows or len(old_rows) != len(new_rows):
+        return False, []
+    header = new_rows[0]
+    added = [column for column in header if column not in old_rows[0]]
+    if any(column not in header for column in old_rows[0]):
+        return False, added
+    where = [header.index(column) for column in old_rows[0]]
+    same = all(len(b) == len(header) and [b[i] for i in where] == a
+               for a, b in zip(old_rows[1:], new_rows[1:]))
+    return same, added
+
+
 def write_results(directory, rows, config_hash: str = "", meta: dict | None = None) -> Path:
     """Write ``rows`` (dicts with the schema's columns) atomically to ``directory/results.csv``."""
     directory = Path(directory)

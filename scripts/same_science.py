@@ -15,25 +15,10 @@ line per difference and a summary; exits 1 if anything differs or is missing.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import sys
 from pathlib import Path
 
-
-def _same_in_old_columns(old: bytes, new: bytes) -> tuple[bool, list[str]]:
-    """Whether ``new`` holds ``old``'s columns cell for cell; the columns it adds."""
-    old_rows = list(csv.reader(io.StringIO(old.decode(), newline="")))
-    new_rows = list(csv.reader(io.StringIO(new.decode(), newline="")))
-    if not old_rows or not new_rows or len(old_rows) != len(new_rows):
-        return False, []
-    header, added = new_rows[0], [c for c in new_rows[0] if c not in old_rows[0]]
-    if any(c not in header for c in old_rows[0]):
-        return False, added
-    where = [header.index(c) for c in old_rows[0]]
-    same = all(len(b) == len(header) and [b[i] for i in where] == a
-               for a, b in zip(old_rows[1:], new_rows[1:]))
-    return same, added
+from kt.results import same_cells
 
 
 def compare(old: Path, new: Path) -> tuple[int, list[str], set[str]]:
@@ -47,7 +32,7 @@ def compare(old: Path, new: Path) -> tuple[int, list[str], set[str]]:
         old_bytes, new_bytes = (old / rel).read_bytes(), other.read_bytes()
         if new_bytes == old_bytes:
             continue
-        same, columns = _same_in_old_columns(old_bytes, new_bytes)
+        same, columns = same_cells(old_bytes, new_bytes)
         added.update(columns)
         if not same or not columns:
             problems.append(f"differs: {rel}")

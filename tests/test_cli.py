@@ -557,6 +557,27 @@ def test_a_copied_results_csv_taken_for_an_interrupted_write_is_kept_not_overwri
     assert "was not this job's interrupted write: kept as" in default.stdout + default.stderr
 
 
+def test_an_older_kts_interrupted_write_is_run_again_and_not_kept_as_other_rows(tmp_path):
+    """An older kt wrote no *_before_transfer columns: its interrupted write of this very job (no
+    results.json) holds the same rows in its columns. It was kept aside as "other rows", with a
+    warning that it was not this job's (a diff review)."""
+    from kt.results import ADDED_COLUMNS
+
+    (done,) = run_driver([(tmp_path, SMALL)])
+    assert done.returncode == 0, done.stderr
+    results = tmp_path / "run" / RESULTS_NAME
+    new = results.read_text()
+    older = "".join(",".join(line.split(",")[:-len(ADDED_COLUMNS)]) + "\n" for line in new.splitlines())
+    results.write_text(older)
+    (tmp_path / "run" / META_NAME).unlink()
+    (again,) = run_driver([(tmp_path, SMALL)])
+    assert again.returncode == 0, again.stderr
+    said = again.stdout + again.stderr
+    assert "has no readable results.json (an interrupted write); running again" in said
+    assert "kept as" not in said and not list((tmp_path / "run").glob(f"{RESULTS_NAME}.kept-*"))
+    assert results.read_text() == new
+
+
 def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     """--config-dir switched the command-line checks off: a misspelled key ran (recorded in
     overrides.yaml, never read), a wrong type or group option got Hydra's dump. Its folder's
