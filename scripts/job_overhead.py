@@ -63,7 +63,9 @@ def main(argv: list[str]) -> int:
     print("| part | median ms |\n|---|---|")
     for label, values in TIMES.items():
         rest = values[1:] or values
-        print(f"| {label} | {np.median(rest) * 1e3:.1f} |")
+        # A resumed sweep skips its finished jobs before they run: no run to time.
+        median = f"{np.median(rest) * 1e3:.1f}" if rest else "— (not called: every job skipped)"
+        print(f"| {label} | {median} |")
     return 0
 
 
