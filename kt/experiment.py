@@ -28,7 +28,7 @@ import numpy as np
 
 from kt.config import ConfigError, Settings, map_arguments
 from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
-from kt.explore import Forgetting, GoalBabbling
+from kt.explore import Forgetting, GoalBabbling, GoalRegion
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse, OwnInverse
 from kt.robots import RobotPair
 from kt.transfer import make_map, map_class, transfer_accuracy
@@ -337,20 +337,29 @@ def _warn_if_coarse_goal_cells(settings, arm) -> None:
                     "default 0.02 m, follow its shape)", cfg.goal_cell, arm.reach)
 
 
-def _warn_if_fine_goal_cells(settings, region) -> None:
-    """Cells finer than the joint grid the workspace region comes from can fill: gaps inside it
-    where no goal falls (more than 5 % of its cells), or most cells around a grid position of their
-    own (the rule of the evaluation.spacing warning)."""
-    if settings.explorer.goal_region != "workspace":
-        return
+def _unfilled(region) -> str | None:
+    """How the joint grid a workspace goal region comes from fails to fill its cells, or None:
+    gaps inside it where no goal falls (more than 5 % of its cells), or most cells around a grid
+    position of their own (the rule of the evaluation.spacing warning)."""
     cells, gaps = len(region.cell_corners), region.gap_fraction()
-    if gaps > 0.05 or cells > region.positions // 2:
-        how = (f"{100 * gaps:.0f} % as many empty cells again lie inside it, gaps where no goal falls"
-               if gaps > 0.05 else f"its {cells} cells hold about one grid position each, so goals "
-               "fall only around the positions")
-        log.warning("explorer.goal_cell=%g m is finer than the joint grid the workspace goal region "
-                    "comes from (%d positions) can fill: %s (cells of a centimetre or more, the "
-                    "default 0.02 m, fill it)", settings.explorer.goal_cell, region.positions, how)
+    if gaps > 0.05:
+        return f"{100 * gaps:.0f} % as many empty cells again lie inside it, gaps where no goal falls"
+    if cells > region.positions // 2:
+        return f"its {cells} cells hold about one grid position each, so goals fall only around the positions"
+    return None
+
+
+def _warn_if_fine_goal_cells(settings, arm, region) -> None:
+    """Cells finer than the joint grid of the workspace goal region can fill: warned of, with the
+    first doubling of the cell that fills it (a 9 m arm needs more than the default 0.02 m)."""
+    if settings.explorer.goal_region != "workspace" or (how := _unfilled(region)) is None:
+        return
+    cell = settings.explorer.goal_cell
+    coarser = next((cell * 2 ** i for i in range(1, 11)
+                    if _unfilled(GoalRegion(arm, "workspace", cell * 2 ** i)) is None), None)
+    log.warning("explorer.goal_cell=%g m is finer than the joint grid the workspace goal region "
+                "comes from (%d positions) can fill: %s%s", cell, region.positions, how,
+                f" (explorer.goal_cell={coarser:.3g} fills it)" if coarser else "")
 
 
 def run(settings: Settings, progress=None) -> list[dict]:
@@ -387,7 +396,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
     _warn_if_trivial_tolerance(target, settings.evaluation.tolerance)
     _warn_if_degrees(pair)
     _warn_if_coarse_goal_cells(settings, target)
-    _warn_if_fine_goal_cells(settings, explorer.region)
+    _warn_if_fine_goal_cells(settings, target, explorer.region)
     if settings.transfer.method != "none":
         _warn_if_source_limits_narrower(pair)
     if cfg.noise > WIDE_NOISE:

@@ -655,8 +655,11 @@ def test_goal_cells_finer_than_the_joint_grid_fills_are_named_in_a_warning(setti
     said = [r.getMessage() for r in caplog.records]
     assert len(said) == 2, said
     start = "m is finer than the joint grid the workspace goal region comes from (90000 positions) can fill: "
-    assert said[0].startswith("explorer.goal_cell=0.003 " + start + "15 % as many empty cells again")
-    assert said[1].startswith("explorer.goal_cell=0.001 " + start + "its 90000 cells hold about one grid")
+    assert said[0] == ("explorer.goal_cell=0.003 " + start + "15 % as many empty cells again lie inside "
+                       "it, gaps where no goal falls (explorer.goal_cell=0.006 fills it)")
+    assert said[1] == ("explorer.goal_cell=0.001 " + start + "its 90000 cells hold about one grid "
+                       "position each, so goals fall only around the positions (explorer.goal_cell=0.008 "
+                       "fills it)")
 
 
 def test_run_in_python_checks_its_settings_as_kt_run_does():
