@@ -544,6 +544,9 @@ def _check_config_files(args: list[str]) -> str | None:
     for folder in _config_dirs(args)[0]:
         if not folder.is_dir():  # Hydra: "Additional config directory not found", exit 1
             return f"--config-dir {folder} is not allowed: there is no such folder"
+        shadowed = _shadowed_file(folder)
+        if shadowed:
+            return shadowed
         for path, group, text, content, error in _chosen_files(folder, args):
             if isinstance(error, yaml.YAMLError):
                 mark = getattr(error, "problem_mark", None)
@@ -570,6 +573,41 @@ def _check_config_files(args: list[str]) -> str | None:
                 inner = key[len(group) + 1:] if key.startswith(f"{group}.") else key
                 value = OmegaConf.select(OmegaConf.create(content), inner, default=None)
                 return f"{path}: {key}={value!r} is not allowed: {str(error).splitlines()[0]}; {hint}"
+    return None
+
+
+def _shadowed_file(folder: Path) -> str | None:
+    """One sentence for a file of a config folder that has the path of one of kt's packaged
+    configs (``robot/two_link.yaml``, ``config.yaml``) and other contents: Hydra reads kt's in its
+    place, so an edited copy of a packaged file was never used, without a word (a probe)."""
+    from importlib.resources import files
+
+    packaged = files("kt.conf")
+
+    def walk(node, parts=()):
+        for child in node.iterdir():
+            if child.is_dir():
+                yield from walk(child, (*parts, child.name))
+            elif child.name.endswith(".yaml"):
+                yield (*parts, child.name), child
+
+    for parts, source in sorted(walk(packaged)):
+        mine = folder.joinpath(*parts)
+        if not mine.is_file():
+            continue
+        try:
+            if mine.read_bytes() == source.read_bytes():
+                continue  # a plain copy: whichever Hydra reads, the same
+        except OSError:
+            pass
+        rel = "/".join(parts)
+        if len(parts) == 1:
+            return (f"{mine} has the name of kt's own {rel}, which Hydra reads in its place, so "
+                    "yours is never used; put your keys in a group option of your own instead")
+        group, name = "/".join(parts[:-1]), parts[-1][:-len(".yaml")]
+        return (f"{mine} has the name of kt's packaged {rel}, which Hydra reads in its place "
+                f"({group}={name} is kt's), so yours is never used; give it a name of its own "
+                f"({group}/{name}_mine.yaml, chosen with {group}={name}_mine)")
     return None
 
 

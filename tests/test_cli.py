@@ -578,6 +578,30 @@ def test_an_older_kts_interrupted_write_is_run_again_and_not_kept_as_other_rows(
     assert results.read_text() == new
 
 
+def test_an_edited_copy_of_a_packaged_config_in_a_config_dir_is_refused_a_plain_copy_runs(tmp_path):
+    """myconf/robot/two_link.yaml with longer links ran the packaged arms without a word (Hydra
+    reads kt's file of that name first), though kt checked the copy's keys (a probe)."""
+    from importlib.resources import files
+
+    packaged = (files("kt.conf") / "robot" / "two_link.yaml").read_text()
+    for name, text in (("edited", packaged.replace("[0.7, 0.4]", "[0.9, 0.9]")), ("copy", packaged)):
+        (tmp_path / name / "robot").mkdir(parents=True)
+        (tmp_path / name / "robot" / "two_link.yaml").write_text(text)
+    assert packaged.count("[0.7, 0.4]") == 1
+    (tmp_path / "top").mkdir()
+    (tmp_path / "top" / "config.yaml").write_text((files("kt.conf") / "config.yaml").read_text() + "\n# mine\n")
+    edited, copy, top = run_driver([(tmp_path, ("--config-dir", str(tmp_path / name), *SMALL))
+                                    for name in ("edited", "copy", "top")])
+    assert edited.returncode == 2 and output_lines(edited) == [
+        f"kt-run: error: {tmp_path / 'edited' / 'robot' / 'two_link.yaml'} has the name of kt's packaged "
+        "robot/two_link.yaml, which Hydra reads in its place (robot=two_link is kt's), so yours is never "
+        "used; give it a name of its own (robot/two_link_mine.yaml, chosen with robot=two_link_mine)"]
+    assert top.returncode == 2 and "config.yaml has the name of kt's own config.yaml" in output_lines(top)[0]
+    assert copy.returncode == 0, copy.stderr
+    record = json.loads((tmp_path / "run" / META_NAME).read_text())
+    assert record["settings"]["robot.target.lengths"] == [0.7, 0.4]
+
+
 def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     """--config-dir switched the command-line checks off: a misspelled key ran (recorded in
     overrides.yaml, never read), a wrong type or group option got Hydra's dump. Its folder's
