@@ -131,15 +131,17 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     if repeated.any():
         twice = frame[repeated]
         labels = sorted(set(twice["experiment"] + " / " + twice["label"]))
-        notes.append(
-            f"{int(repeated.sum())} evaluation row(s) appear in more than one results file "
-            f"({', '.join(labels)}); kept the rows of the file whose path sorts last, whatever the "
-            "order kt-plot was given the folders in"
-        )
         # The same run found twice gives equal rows; unequal ones are different runs (another
         # config under the same label, or other code): name the files, the report mixes them.
         copies = frame[frame.duplicated(_KEY, keep=False)]
         differing = copies.groupby(_KEY)[["reaching_rate", "mean_error"]].nunique(dropna=False).max(axis=1) > 1
+        same = ("" if differing.any() else ", all equal (the same run twice, such as the identical "
+                "scratch job a sweep over transfer times makes for each): each counts once")
+        notes.append(
+            f"{int(repeated.sum())} evaluation row(s) appear in more than one results file "
+            f"({', '.join(labels)}){same}; kept the rows of the file whose path sorts last, whatever "
+            "the order kt-plot was given the folders in"
+        )
         if differing.any():
             keys = differing[differing].index
             files = sorted(set(copies.set_index(_KEY).loc[keys, "source_file"]))

@@ -166,7 +166,8 @@ def test_a_run_copied_into_two_folders_is_read_twice_plotted_once_and_named(fig3
     # One folder as a str or a Path, as a notebook passes it (a str was split into characters).
     assert len(load_all(str(fig3_runs / "fig3b" / "scratch"))) == len(load_all(fig3_runs / "fig3b" / "scratch")) == rows
     assert f"Read 2 results file(s) with {rows} evaluation rows" in text
-    assert f"note: {rows} evaluation row(s) appear in more than one results file" in text
+    assert (f"note: {rows} evaluation row(s) appear in more than one results file (fig3b / scratch), "
+            "all equal (the same run twice") in text  # a probe took the note for a conflict
 
 
 def test_runs_of_one_label_with_different_recorded_settings_are_kept_apart(tmp_path):
@@ -251,6 +252,7 @@ def test_different_runs_under_one_label_are_named(fig3_runs):
     assert len(prepared) == len(frame) and len(notes) == 2, notes
     changed = frame[(frame["seed"] == 3) & (frame["reaching_rate"] != 1.0)]
     assert notes[1].startswith(f"{len(changed)} of them differ between the files")
+    assert "all equal" not in notes[0]
     assert all(f in notes[1] for f in set(changed["source_file"]))
     assert ".other" in notes[1]
 
