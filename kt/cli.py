@@ -25,7 +25,7 @@ from kt import __version__
 from kt.config import ConfigError, register_schemas, settings_from_config
 from kt.numba_cache import sources_digest
 from kt.results import (RESULTS_NAME, atomic_write_text, completed_config_hash, read_record, results_text,
-                        same_cells, write_results)
+                        same_cells, write_results, write_results_text)
 from kt.sweep import JOB_SKIPPED
 
 log = logging.getLogger("kt")
@@ -325,6 +325,18 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                   "to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
                   error=OutputExists)
     classes = _own_classes(settings)  # before the run: the code this process imported
+    if suspect is None and (twin := _finished_twin(settings, output_dir, classes)) is not None:
+        for sentence in settings.ineffective_options():  # as the run would have said them
+            log.warning("%s", sentence)
+        folder, text, record = twin
+        _save_record(cfg, output_dir)
+        write_results_text(output_dir, text, record["rows"], config_hash,
+                           meta={**{k: record[k] for k in ("label", "seed", "kt", "settings")},
+                                 "wall_seconds": 0.0, "copied_from": folder.name})
+        log.info("%s seed %d: the same run as %s, finished (they differ only in options that do "
+                 "nothing here): its rows copied, not run again -> %s", settings.run_label,
+                 settings.seed, folder.name, results)
+        return results
     state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)
     started = time.perf_counter()
@@ -356,6 +368,39 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     log.info("%s seed %d: reaching rate %.3f at %g s (%.2f s wall) -> %s", settings.run_label,
              settings.seed, last["reaching_rate"], last["time"], seconds, results)
     return results
+
+
+def _finished_twin(settings, output_dir: Path, classes: dict):
+    """A finished job of this sweep that is this very run: ``(folder, results text, record)``,
+    or None. A sweep over ``transfer=none,lpa`` and transfer times (or thresholds) makes one
+    scratch job per value, identical but for an option that does nothing without transfer; the
+    first to finish runs, the others take its rows. The twin must record the same settings
+    (``Settings.science``), label, seed, kt sources and code of one's own classes, and its file
+    read whole against its checksum; only scratch jobs and jobs with such options look."""
+    from kt.results import ResultsError, read_record, read_results
+
+    if not _in_sweep() or (settings.transfer.method != "none" and not settings.ineffective_options()):
+        return None
+    science, sources = settings.science(), sources_digest()[:16]
+    kt_record = {"version": __version__, "sources": sources, **({"classes": classes} if classes else {})}
+    try:
+        siblings = sorted(p for p in output_dir.parent.iterdir() if p.is_dir() and p != output_dir)
+    except OSError:
+        return None
+    for folder in siblings:
+        record = read_record(folder)
+        if (record.get("settings") != science or record.get("label") != settings.run_label
+                or record.get("seed") != settings.seed or record.get("kt") != kt_record
+                or not isinstance(record.get("rows"), int) or "sha256" not in record):
+            continue
+        try:
+            frame = read_results(folder / RESULTS_NAME)  # whole, its checksum
+            text = (folder / RESULTS_NAME).read_text()
+        except (ResultsError, OSError, UnicodeDecodeError):
+            continue
+        if set(frame["experiment"].fillna("")) == {settings.experiment or ""}:
+            return folder, text, record
+    return None
 
 
 def _leave_ctrl_c_to_the_parent() -> None:

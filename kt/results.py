@@ -146,12 +146,17 @@ def same_cells(old: bytes, new: bytes) -> tuple[bool, list[str]]:
 
 def write_results(directory, rows, config_hash: str = "", meta: dict | None = None) -> Path:
     """Write ``rows`` (dicts with the schema's columns) atomically to ``directory/results.csv``."""
+    return write_results_text(directory, results_text(rows), len(rows), config_hash, meta)
+
+
+def write_results_text(directory, text: str, n_rows: int, config_hash: str = "",
+                       meta: dict | None = None) -> Path:
+    """``write_results`` for the text of ``n_rows`` rows made already (``results_text``)."""
     directory = Path(directory)
-    text = results_text(rows)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / RESULTS_NAME
     atomic_write_text(path, text)
-    record = {"config_hash": config_hash, "rows": len(rows), "sha256": _sha256(text.encode()), **(meta or {})}
+    record = {"config_hash": config_hash, "rows": n_rows, "sha256": _sha256(text.encode()), **(meta or {})}
     atomic_write_text(directory / META_NAME, json.dumps(record, indent=2, sort_keys=True) + "\n")
     return path
 

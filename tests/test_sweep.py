@@ -197,6 +197,41 @@ def test_a_bad_value_fails_its_job_with_one_line_and_the_others_run(tmp_path):
     assert not list(sweep.glob(f"{LEDGER_PREFIX}*")), "a progress ledger was left behind"
 
 
+def test_a_sweeps_identical_scratch_jobs_run_once_and_the_others_take_its_rows(tmp_path):
+    """transfer=none,lpa over two thresholds makes two scratch jobs that differ only in the
+    threshold, which does nothing without transfer: both ran. Now the second takes the first's
+    rows, byte for byte; a twin from other kt code, or one whose file is damaged (in a folder of
+    the sweep but not one of this command's jobs), is not taken."""
+    import json
+
+    sweep = tmp_path / "sweep"
+    done = kt(tmp_path, sweep, "transfer=none,lpa", "transfer.threshold=0.005,0.01", "seed=0")
+    scratch = sorted(sweep.glob("*transfer=none*"))
+    assert len(scratch) == 2 and done.output.count("its rows copied, not run again") == 1
+    first, second = (json.loads((d / "results.json").read_text()) for d in scratch)
+    copied, ran = (second, first) if "copied_from" in second else (first, second)
+    assert copied["copied_from"] == (scratch[0] if copied is second else scratch[1]).name
+    assert "copied_from" not in ran and copied["settings"] == ran["settings"]
+    assert (scratch[0] / "results.csv").read_bytes() == (scratch[1] / "results.csv").read_bytes()
+    assert done.output.count("so transfer.threshold") == 2  # each job says its option does nothing
+    for case in ("other_code", "damaged"):
+        again = tmp_path / case
+        source = next(d for d in scratch if "copied_from" not in json.loads((d / "results.json").read_text()))
+        shutil.copytree(source, again / source.name)
+        record_path = again / source.name / "results.json"
+        if case == "other_code":
+            record = json.loads(record_path.read_text())
+            record["kt"]["sources"] = "0" * 16
+            record_path.write_text(json.dumps(record))
+        else:
+            csv = again / source.name / "results.csv"
+            csv.write_text(csv.read_text().replace("scratch", "scratcH", 1))
+        other = "0.01" if "threshold=0.005" in source.name else "0.005"  # the twin is not rerun
+        out = kt(tmp_path, again, "transfer=none", f"transfer.threshold={other}", "seed=0").output
+        assert "its rows copied" not in out and "sweep: 1/1 jobs done" in out, case
+        assert not any("copied_from" in json.loads(p.read_text()) for p in again.glob("*/results.json"))
+
+
 def test_joblib_matches_basic_and_draws_no_bars_in_workers(tmp_path, reference):
     sweep = tmp_path / "sweep"
     done = kt(tmp_path, sweep, "seed=range(4)", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
