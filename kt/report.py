@@ -1049,7 +1049,12 @@ def experiment_table(frame, experiment, robot) -> str:
     times = _table_times(frame, experiment, robot)
     total = duration(frame, experiment, robot)
     extra = [c for c in ("transfer_accuracy", "reuse_fraction") if frame[c].notna().any()]
+    # The step at the transfer within each run: the evaluation after it less the one just before.
+    step = (frame["reaching_rate"] - frame["reaching_rate_before_transfer"]
+            if "reaching_rate_before_transfer" in frame.columns else pd.Series(np.nan, index=frame.index))
     header = ["label", "seeds"] + [f"{t:g} s" for t in times] + [f"final ({total:g} s)"]
+    if step.notna().any():
+        header.append("step at the transfer")
     # Transfer accuracy counts mapped points within the reaching tolerance (evaluation.tolerance).
     header += [c.replace("_", " ") + (f" (≤ {tolerance_text(frame, experiment, robot)})"
                                       if c == "transfer_accuracy" else "") for c in extra]
@@ -1064,6 +1069,10 @@ def experiment_table(frame, experiment, robot) -> str:
             found = rate_at(frame, experiment, label, end, robot)
             if found is not None:
                 row[-1] = f"{_fmt_stat(*found[:2])}, at {end:g} s"
+        if step.notna().any():
+            mine = step[(frame["label"] == label) & step.notna()]
+            row.append("—" if mine.empty else
+                       ("+" if mine.mean() >= 0 else "") + _fmt_stat(float(mine.mean()), float(mine.std(ddof=1))))
         for column in extra:
             values = per_seed(frame, experiment, label, column, robot)
             row.append("—" if values.empty else _fmt_series(values).rsplit(" (n=", 1)[0])
@@ -1097,7 +1106,9 @@ def _header(frame, files, skipped, notes) -> list[str]:
     lines += ["Conventions: curves and table entries are mean ± s.d. (ddof=1) over seeds; "
               "differences to scratch are paired by seed, mean ± standard error; \"at t\" is the "
               "latest evaluation at or before t; a transfer's lift is measured at the first "
-              "evaluation at or after the transfer (which sees the model after it).", ""]
+              "evaluation at or after the transfer (which sees the model after it); a table's "
+              "\"step at the transfer\" is that evaluation less the one of the same run just "
+              "before the transfer, mean ± s.d. over seeds.", ""]
     return lines
 
 

@@ -610,6 +610,20 @@ def test_a_shorter_run_shows_no_value_at_the_longer_runs_end(tmp_path):
     assert cells[header.index("final (1000 s)")] == "0.197 (1 seed), at 480 s"
 
 
+def test_the_experiment_table_gives_each_runs_step_at_its_transfer(fig3_runs):
+    """The step within each run (after the transfer less just before it), mean ± s.d. over seeds:
+    the planted lift of 0.2 with a per-seed spread of 0.01 * (seed - 4.5)."""
+    frame, _ = report.prepare(load_all([fig3_runs]))
+    lines = report.experiment_table(frame, "fig3b", "two_link").splitlines()
+    header = [cell.strip() for cell in lines[0].split("|")]
+    cells = {row.split("|")[1].strip(): [c.strip() for c in row.split("|")] for row in lines[2:]}
+    where = header.index("step at the transfer")
+    spread = np.std(0.01 * np.arange(10), ddof=1)
+    assert cells["lpa@180"][where] == f"+0.200 ± {spread:.3f}" and cells["scratch"][where] == "—"
+    older = frame.drop(columns=["reaching_rate_before_transfer"])  # results of an older kt
+    assert "step at the transfer" not in report.experiment_table(older, "fig3b", "two_link")
+
+
 def test_fig3b_draws_each_conditions_mean_curve_over_the_seeds(fig3_runs):
     frame, _ = report.prepare(load_all([fig3_runs]))
     ax = plot.fig3b(frame).axes[0]
