@@ -123,8 +123,10 @@ def _sequential_colors(labels, cmap="viridis"):
 def _qualitative_colors(labels):
     from matplotlib import colormaps
 
-    # tab10 repeats its colours from the eleventh curve on (a sweep of variants): tab20 then.
-    palette = colormaps["tab10" if len(labels) <= 10 else "tab20"].colors
+    # tab10's colours come round again from the eleventh curve on, each time with another line
+    # style (learning_curves). tab20 pairs light and dark shades of one hue, which read as related
+    # conditions of a sweep where they were not (a probe).
+    palette = colormaps["tab10"].colors
     return {label: palette[i % len(palette)] for i, label in enumerate(labels)}
 
 
@@ -142,8 +144,9 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     labels = [lab for lab in (labels or list(table.index)) if lab in table.index]
     others = [lab for lab in labels if lab != report.REFERENCE]
     colors = {**_qualitative_colors(others), **(colors or {}), report.REFERENCE: "black"}
-    # Past tab20's 20 colours they come round again: dashed the second time, dotted the third.
-    styles = {**{lab: ("-", "--", ":")[(i // 20) % 3] for i, lab in enumerate(others)}, **(styles or {})}
+    # Past tab10's 10 colours they come round again: dashed the second time, dotted the third.
+    styles = {**{lab: ("-", "--", ":", "-.")[(i // 10) % 4] for i, lab in enumerate(others)},
+              **(styles or {})}
     stats = _with_transfer_steps(report.curve_stats(frame, experiment, robot),
                                  report.before_transfer_stats(frame, experiment, robot))
     counts = [int(table.at[label, "seeds"]) for label in labels]

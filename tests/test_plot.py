@@ -906,6 +906,9 @@ def test_a_figure_of_many_long_named_curves_keeps_its_axes_and_colours(tmp_path)
         plot.save_figure(figure, tmp_path / "out", "many")
     lines = [line for line in figure.axes[0].get_lines() if not line.get_label().startswith("_")]
     assert len({(line.get_color(), line.get_linestyle()) for line in lines}) == 24
+    # tab10 with a line style per round, not tab20's light and dark pairs of one hue (a probe)
+    from matplotlib import colormaps
+    assert {tuple(line.get_color()) for line in lines} <= set(colormaps["tab10"].colors)
     assert figure.axes[0].get_position().width > 0.2  # of the figure: the axes did not collapse
 
 
