@@ -28,7 +28,7 @@ import numpy as np
 
 from kt.config import ConfigError, Settings, map_arguments
 from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
-from kt.explore import Forgetting, GoalBabbling, GoalRegion
+from kt.explore import Forgetting, GoalBabbling, gap_fraction, reachable_positions, workspace_cells
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse, OwnInverse
 from kt.robots import RobotPair
 from kt.transfer import make_map, map_class, transfer_accuracy
@@ -337,26 +337,31 @@ def _warn_if_coarse_goal_cells(settings, arm) -> None:
                     "default 0.02 m, follow its shape)", cfg.goal_cell, arm.reach)
 
 
-def _unfilled(region) -> str | None:
-    """How the joint grid a workspace goal region comes from fails to fill its cells, or None:
-    gaps inside it where no goal falls (more than 5 % of its cells), or most cells around a grid
-    position of their own (the rule of the evaluation.spacing warning)."""
-    cells, gaps = len(region.cell_corners), region.gap_fraction()
+def _unfilled(cells: np.ndarray, positions: int, n_joints: int) -> str | None:
+    """How a joint grid of ``positions`` fails to fill the workspace goal region's ``cells``, or
+    None: gaps inside it where no goal falls (more than 5 % of its cells), or, for two joints and
+    more, most cells around a grid position of their own (the rule of the evaluation.spacing
+    warning; one joint's positions lie on an arc, a band of cells two positions each fill)."""
+    gaps = gap_fraction(cells)
     if gaps > 0.05:
         return f"{100 * gaps:.0f} % as many empty cells again lie inside it, gaps where no goal falls"
-    if cells > region.positions // 2:
-        return f"its {cells} cells hold about one grid position each, so goals fall only around the positions"
+    if n_joints > 1 and len(cells) > positions // 2:
+        return (f"its {len(cells)} cells hold about one grid position each, so goals fall only "
+                "around the positions")
     return None
 
 
 def _warn_if_fine_goal_cells(settings, arm, region) -> None:
     """Cells finer than the joint grid of the workspace goal region can fill: warned of, with the
     first doubling of the cell that fills it (a 9 m arm needs more than the default 0.02 m)."""
-    if settings.explorer.goal_region != "workspace" or (how := _unfilled(region)) is None:
+    if settings.explorer.goal_region != "workspace":
         return
-    cell = settings.explorer.goal_cell
-    coarser = next((cell * 2 ** i for i in range(1, 11)
-                    if _unfilled(GoalRegion(arm, "workspace", cell * 2 ** i)) is None), None)
+    how = _unfilled(region.cells, region.positions, arm.n_joints)
+    if how is None:
+        return
+    cell, reachable = settings.explorer.goal_cell, reachable_positions(arm)  # the region's grid
+    coarser = next((cell * 2 ** i for i in range(1, 11) if _unfilled(
+        workspace_cells(reachable, cell * 2 ** i), len(reachable), arm.n_joints) is None), None)
     log.warning("explorer.goal_cell=%g m is finer than the joint grid the workspace goal region "
                 "comes from (%d positions) can fill: %s%s", cell, region.positions, how,
                 f" (explorer.goal_cell={coarser:.3g} fills it)" if coarser else "")

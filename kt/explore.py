@@ -87,27 +87,17 @@ class GoalRegion:
         if kind not in GOAL_REGIONS:
             raise ValueError(f"goal_region must be one of {GOAL_REGIONS}, got {kind!r}")
         self.kind, self.cell = kind, cell
-        per_joint = per_joint or grid_per_joint({1: 2000, 2: 300}.get(arm.n_joints, 64), arm.n_joints)
-        reachable = arm.forward(arm.joint_grid(per_joint))
+        reachable = reachable_positions(arm, per_joint)
         self.positions = len(reachable)
         self.low = reachable.min(axis=0)
         self.high = reachable.max(axis=0)
         if kind == "workspace":
-            cells = np.unique(np.floor(reachable / cell).astype(np.int64), axis=0)
-            self.cell_corners = cells * cell
+            self.cells = workspace_cells(reachable, cell)
+            self.cell_corners = self.cells * cell
 
     def gap_fraction(self) -> float:
-        """Empty cells inside the workspace region (all four neighbours drawn from), per cell
-        drawn from: about 0 when the joint grid fills the cells, more when they are finer than its
-        positions lie apart (0 for the box)."""
-        if self.kind != "workspace":
-            return 0.0
-        cells = np.round(self.cell_corners / self.cell).astype(np.int64)
-        cells -= cells.min(axis=0) - 1
-        drawn = np.zeros(cells.max(axis=0) + 2, dtype=bool)
-        drawn[cells[:, 0], cells[:, 1]] = True
-        inside = drawn[:-2, 1:-1] & drawn[2:, 1:-1] & drawn[1:-1, :-2] & drawn[1:-1, 2:]
-        return float((inside & ~drawn[1:-1, 1:-1]).sum() / len(cells))
+        """``gap_fraction`` of the workspace region's cells (0 for the box)."""
+        return gap_fraction(self.cells) if self.kind == "workspace" else 0.0
 
     def goals(self, uniforms: np.ndarray) -> np.ndarray:
         """Map rows of m+1 uniforms in [0, 1) to goals (n, m)."""
@@ -115,6 +105,42 @@ class GoalRegion:
             return self.low + uniforms[:, 1:] * (self.high - self.low)
         pick = np.minimum((uniforms[:, 0] * len(self.cell_corners)).astype(np.int64), len(self.cell_corners) - 1)
         return self.cell_corners[pick] + uniforms[:, 1:] * self.cell
+
+
+def reachable_positions(arm: PlanarArm, per_joint: int | None = None) -> np.ndarray:
+    """The forward kinematics of the joint grid a goal region comes from, (n, 2)."""
+    per_joint = per_joint or grid_per_joint({1: 2000, 2: 300}.get(arm.n_joints, 64), arm.n_joints)
+    return arm.forward(arm.joint_grid(per_joint))
+
+
+def workspace_cells(reachable: np.ndarray, cell: float) -> np.ndarray:
+    """The square cells of ``cell`` metres that reachable positions fall in: unique (i, j)."""
+    return np.unique(np.floor(reachable / cell).astype(np.int64), axis=0)
+
+
+def gap_fraction(cells: np.ndarray) -> float:
+    """Empty cells with all four neighbours among ``cells`` (gaps inside the region), per cell:
+    about 0 when a joint grid fills its cells, more when they are finer than its positions lie
+    apart. Memory grows with the cells, not with the region's extent in cells (a dense grid of
+    a fine cell over a long arm took terabytes)."""
+    if len(cells) == 0:
+        return 0.0
+    steps = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])
+    xs = np.unique(np.concatenate([cells[:, 0] - 1, cells[:, 0], cells[:, 0] + 1]))
+    ys = np.unique(np.concatenate([cells[:, 1] - 1, cells[:, 1], cells[:, 1] + 1]))
+
+    def keys(ij):  # a number per cell, -1 for one whose row or column holds no cell near any
+        i = np.minimum(np.searchsorted(xs, ij[:, 0]), len(xs) - 1)
+        j = np.minimum(np.searchsorted(ys, ij[:, 1]), len(ys) - 1)
+        known = (xs[i] == ij[:, 0]) & (ys[j] == ij[:, 1])
+        return np.where(known, i * len(ys) + j, -1)
+
+    drawn = np.unique(keys(cells))
+    empty = np.setdiff1d(keys((cells[:, None, :] + steps[None]).reshape(-1, 2)), drawn)
+    empty = np.stack([xs[empty // len(ys)], ys[empty % len(ys)]], axis=1)
+    around = keys((empty[:, None, :] + steps[None]).reshape(-1, 2)).reshape(-1, 4)
+    inside = np.isin(around, drawn).all(axis=1)
+    return float(inside.sum() / len(cells))
 
 
 @njit(cache=True)

@@ -576,6 +576,10 @@ def test_an_older_kts_interrupted_write_is_run_again_and_not_kept_as_other_rows(
     assert "has no readable results.json (an interrupted write); running again" in said
     assert "kept as" not in said and not list((tmp_path / "run").glob(f"{RESULTS_NAME}.kept-*"))
     assert results.read_text() == new
+    (tmp_path / "run" / META_NAME).unlink()  # this kt's own interrupted write: the same, kept not
+    (own,) = run_driver([(tmp_path, SMALL)])
+    assert own.returncode == 0 and "running again" in own.stdout + own.stderr
+    assert not list((tmp_path / "run").glob(f"{RESULTS_NAME}.kept-*")) and results.read_text() == new
 
 
 def test_an_edited_copy_of_a_packaged_config_in_a_config_dir_is_refused_a_plain_copy_runs(tmp_path):

@@ -64,10 +64,10 @@ def test_scratch_rows_have_no_transfer_columns(settings_for):
 
 def test_a_transfer_between_evaluations_happens_at_its_own_time(settings_for):
     rows = quiet_run(settings_for("schedule.duration=90", "schedule.eval_every=30",
-                                  "schedule.transfer_at=45"))
+                                  "schedule.transfer_at=55"))
     assert [r["n_transferred"] > 0 for r in rows] == [False, False, True, True]
     assert [r["n_own"] for r in rows] == [0, 30, 60, 90]
-    # No evaluation at 45 s, so no row holds the model just before the transfer.
+    # No evaluation at 55 s, so no row holds the model just before the transfer.
     assert all(r["reaching_rate_before_transfer"] is None for r in rows)
 
 
@@ -643,10 +643,22 @@ def test_goal_cells_finer_than_the_joint_grid_fills_are_named_in_a_warning(setti
     from kt.explore import GoalRegion
     from kt.robots import load_pair
 
+    from kt.experiment import _unfilled
+    from kt.robots import PlanarArm
+
     arm = load_pair("two_link").target
     assert GoalRegion(arm, "workspace", 0.005).gap_fraction() == 0.0
     assert GoalRegion(arm, "workspace", 0.003).gap_fraction() > 0.1
     assert GoalRegion(arm, "box").gap_fraction() == 0.0
+    three = GoalRegion(load_pair("three_link").target, "workspace", 0.005)  # 6.4 % gaps
+    assert _unfilled(three.cells, three.positions, 3).startswith("6 % as many empty cells again")
+    # One joint: 2000 positions 9.4 mm apart on an arc fill a band of 2 cm cells (a review found
+    # the two-joint rule warned there); a fine cell over a 2 km arm is not a dense grid of cells
+    # (it took terabytes).
+    arc = GoalRegion(PlanarArm([3.0], [[-3.1416, 3.1416]]), "workspace", 0.02)
+    assert len(arc.cells) > arc.positions // 2 and _unfilled(arc.cells, arc.positions, 1) is None
+    huge = GoalRegion(PlanarArm([1000.0, 1000.0], [[-1.5, 0.0], [0.4, 2.9]]), "workspace", 1e-6)
+    assert huge.gap_fraction() == 0.0 and len(huge.cells) == huge.positions
     with caplog.at_level("WARNING", logger="kt"):
         run(settings_for(*SCRATCH, "explorer.goal_region=workspace", "explorer.goal_cell=0.005"))
         assert not caplog.records

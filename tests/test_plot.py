@@ -412,7 +412,8 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
 @pytest.mark.parametrize("column, value, allowed", [
     ("reaching_rate", 1.7, "outside [0, 1]"), ("reaching_rate", -0.3, "outside [0, 1]"),
     ("mean_error", -0.01, "outside >= 0"), ("n_own", -5, "outside >= 0"),
-    ("transfer_accuracy", 1.2, "outside [0, 1]"),
+    ("transfer_accuracy", 1.2, "outside [0, 1]"), ("reaching_rate_before_transfer", 1.5, "outside [0, 1]"),
+    ("mean_error_before_transfer", -0.2, "outside >= 0"),
 ])
 def test_a_value_kt_run_never_writes_makes_the_file_unusable(tmp_path, column, value, allowed):
     rows = rows_for("custom", "lpa@180", 0, scratch_rate, accuracy=0.9, reuse=1.0, transfer_at=180.0)
@@ -530,6 +531,20 @@ def test_every_column_is_written():
     assert set(rows_for("custom", "scratch", 0, scratch_rate)[0]) == set(COLUMNS)
 
 
+def test_same_cells_compares_an_older_files_columns_cell_for_cell():
+    from kt.results import COLUMNS, ADDED_COLUMNS, results_text, same_cells
+
+    assert same_cells(b"a,b\n1,2\n", b"a,b,c\n1,2,3\n") == (True, ["c"])
+    assert same_cells(b"a,b\n1,2\n", b"b,a,c\n2,1,3\n") == (True, ["c"])  # by name, not place
+    assert same_cells(b"a,b\n1,2\n", b"a\n1\n") == (False, [])  # a column gone
+    assert same_cells(b"a,b\n1,2\n", b"a,b,c\n1,2\n") == (False, ["c"])  # a ragged row
+    assert same_cells(b"a,b\n1,2\n", b"a,b,c\n1,3,3\n")[0] is False
+    assert same_cells(b"a,b\n1,2\n", b"a,b\n1,2\n1,2\n")[0] is False  # another row count
+    # Rows made without the two added columns (a script of an older kt's days) still write.
+    row = {c: None for c in COLUMNS if c not in ADDED_COLUMNS} | {"label": "x", "seed": 0, "time": 0.0}
+    assert results_text([row]).splitlines()[1].endswith(",,")
+
+
 def test_same_science_script_tells_identical_from_changed_and_missing_results(tmp_path):
     import subprocess
     import sys
@@ -556,7 +571,11 @@ def test_same_science_script_tells_identical_from_changed_and_missing_results(tm
     b.write_text("time,reaching_rate,extra\n0,0.25,7\n")
     assert run()[0] == 1
     b.write_text("time,extra\n0,7\n")  # an old column gone
-    assert run()[0] == 1
+    code, out = run()
+    assert code == 1 and "differs: runs/fig3b/b/results.csv" in out
+    b.write_text("time,reaching_rate\r\n0,0.2\r\n")  # the same cells, other bytes, no column added
+    code, out = run()
+    assert code == 1 and "differs: runs/fig3b/b/results.csv" in out
     (tmp_path / "new" / "runs" / "fig3b" / "b" / "results.csv").write_text("time,reaching_rate\n0,0.3\n")
     code, out = run()
     assert code == 1 and "differs: runs/fig3b/b/results.csv" in out
@@ -608,6 +627,18 @@ def test_a_shorter_run_shows_no_value_at_the_longer_runs_end(tmp_path):
     assert cells[header.index("960 s")] == "—"  # no value carried past its end
     # The final (1000 s) column: not the 1000 s value it does not have, but its own final, timed.
     assert cells[header.index("final (1000 s)")] == "0.197 (1 seed), at 480 s"
+
+
+def test_a_curves_step_row_has_the_before_values_mean_and_spread():
+    stats = pd.DataFrame({"label": ["a", "a", "a", "b"], "time": [120.0, 0.0, 60.0, 60.0],
+                          "mean": [0.5, 0.0, 0.4, 0.3], "std": [0.05, 0.0, 0.04, 0.03], "n": [3, 3, 3, 3]})
+    before = pd.DataFrame({"label": ["a", "b"], "time": [60.0, 60.0], "mean": [0.1, 0.2],
+                           "std": [0.01, 0.02], "n": [3, 2]})  # b: not every seed has it
+    out = plot._with_transfer_steps(stats, before)
+    a = out[out["label"] == "a"]
+    assert a["time"].tolist() == [0.0, 60.0, 60.0, 120.0]
+    assert a["mean"].tolist() == [0.0, 0.1, 0.4, 0.5] and a["std"].tolist() == [0.0, 0.01, 0.04, 0.05]
+    assert out[out["label"] == "b"]["mean"].tolist() == [0.3]
 
 
 def test_the_experiment_table_gives_each_runs_step_at_its_transfer(fig3_runs):
