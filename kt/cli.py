@@ -7,6 +7,7 @@ may be written, calls ``kt.experiment.run`` and hands the rows to ``kt.results``
 from __future__ import annotations
 
 import functools
+import json
 import logging
 import os
 import shlex
@@ -334,8 +335,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                            meta={**{k: record[k] for k in ("label", "seed", "kt", "settings")},
                                  "wall_seconds": 0.0, "copied_from": folder.name})
         log.info("%s seed %d: the same run as %s, finished (they differ only in options that do "
-                 "nothing here): its rows copied, not run again -> %s", settings.run_label,
-                 settings.seed, folder.name, results)
+                 "nothing here): its rows copied, not run again (its kt-run.log has the run's "
+                 "warnings) -> %s", settings.run_label, settings.seed, folder.name, results)
         return results
     state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)
@@ -361,8 +362,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     _save_record(cfg, output_dir)
     write_results(output_dir, rows, config_hash,
                   meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),
-                        "kt": {"version": __version__, "sources": sources_digest()[:16],
-                               **({"classes": classes} if classes else {})},
+                        "kt": _kt_record(classes),
                         "settings": settings.science()})
     last = rows[-1]
     log.info("%s seed %d: reaching rate %.3f at %g s (%.2f s wall) -> %s", settings.run_label,
@@ -370,26 +370,44 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     return results
 
 
+@functools.lru_cache(maxsize=1)
+def _libraries() -> dict:
+    from importlib.metadata import version
+
+    return {name: version(name) for name in ("numpy", "scipy", "scikit-learn", "numba")}
+
+
+def _kt_record(classes: dict) -> dict:
+    """results.json's ``kt``: the version, a digest of kt's sources, those of the classes of
+    one's own a run uses, and the versions of the libraries its numbers come from."""
+    return {"version": __version__, "sources": sources_digest()[:16],
+            **({"classes": classes} if classes else {}), "libraries": dict(_libraries())}
+
+
 def _finished_twin(settings, output_dir: Path, classes: dict):
     """A finished job of this sweep that is this very run: ``(folder, results text, record)``,
     or None. A sweep over ``transfer=none,lpa`` and transfer times (or thresholds) makes one
     scratch job per value, identical but for an option that does nothing without transfer; the
     first to finish runs, the others take its rows. The twin must record the same settings
-    (``Settings.science``), label, seed, kt sources and code of one's own classes, and its file
-    read whole against its checksum; only scratch jobs and jobs with such options look."""
+    (``Settings.science``, compared as JSON: 1 and 1.0 differ), label, seed, kt sources and
+    library versions, and its file read whole against its checksum; only scratch jobs and jobs
+    with such options look, and none with a class of one's own (a digest of its module does not
+    cover the code it imports, so such jobs always run)."""
     from kt.results import ResultsError, read_record, read_results
 
-    if not _in_sweep() or (settings.transfer.method != "none" and not settings.ineffective_options()):
-        return None
-    science, sources = settings.science(), sources_digest()[:16]
-    kt_record = {"version": __version__, "sources": sources, **({"classes": classes} if classes else {})}
+    if not _in_sweep() or classes or (settings.transfer.method != "none" and not settings.ineffective_options()):
+        return None  # a class of one's own: its module's digest does not cover what it imports
+    science = json.dumps(settings.science(), sort_keys=True)  # typed: 1, 1.0 and true differ
+    kt_record = _kt_record(classes)
     try:
         siblings = sorted(p for p in output_dir.parent.iterdir() if p.is_dir() and p != output_dir)
     except OSError:
         return None
+    # Jobs that ran before copies of them: a copy's source may since have been deleted.
+    siblings.sort(key=lambda p: "copied_from" in read_record(p))
     for folder in siblings:
         record = read_record(folder)
-        if (record.get("settings") != science or record.get("label") != settings.run_label
+        if (json.dumps(record.get("settings"), sort_keys=True) != science or record.get("label") != settings.run_label
                 or record.get("seed") != settings.seed or record.get("kt") != kt_record
                 or not isinstance(record.get("rows"), int) or "sha256" not in record):
             continue

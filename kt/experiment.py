@@ -231,7 +231,9 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
         explorer.learner.partial_fit(q_hat[keep], x_hat[keep], group=TRANSFERRED)
     elif explorer is not None:
         forgetting = None
-        if cfg.forget_radius is not None:
+        # Under the MLP the nearest-neighbour remedies have no effect (config.py says so and the
+        # results record none): forgetting would still retire samples and move n_transferred.
+        if cfg.forget_radius is not None and cfg.inverse_model != "mlp":
             limits = target.limits_array
             forgetting = Forgetting(q_hat[keep], np.arange(first, model.n_stored), limits[:, 0],
                                     limits[:, 1], cfg.forget_radius)

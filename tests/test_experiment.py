@@ -541,6 +541,19 @@ def test_the_remedies_for_inaccurate_transferred_data_act(settings_for):
     assert mlp[-1]["mean_error"] != plain[-1]["mean_error"]
 
 
+def test_the_nearest_neighbour_remedies_do_nothing_under_the_mlp_as_its_warning_says(settings_for):
+    """Under transfer.inverse_model=mlp, forget_radius is named as having no effect, and the
+    results record none of it; yet with motor babbling past the transfer it retired transferred
+    samples and moved n_transferred (a review: a sweep's twin-copy then took the wrong rows)."""
+    schedule = ("schedule.duration=90", "schedule.eval_every=30", "schedule.transfer_at=30",
+                "explorer.motor_babbling=90", "transfer.inverse_model=mlp", "transfer.mlp_epochs=1")
+    plain = quiet_run(settings_for(*schedule))
+    remedied = quiet_run(settings_for(*schedule, "transfer.forget_radius=0.3", "transfer.weight_decay=10",
+                                      "transfer.weight=0.5"))
+    assert [r["n_transferred"] for r in plain] == [r["n_transferred"] for r in remedied]
+    assert plain == remedied and plain[-1]["n_transferred"] > 0
+
+
 def test_a_transfer_option_in_a_run_without_transfer_is_named_in_a_warning(settings_for, caplog):
     with caplog.at_level("WARNING", logger="kt"):
         run(settings_for(*SCRATCH, "transfer.threshold=0.005", "transfer.weight=0.5"))

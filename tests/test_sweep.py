@@ -230,6 +230,20 @@ def test_a_sweeps_identical_scratch_jobs_run_once_and_the_others_take_its_rows(t
         out = kt(tmp_path, again, "transfer=none", f"transfer.threshold={other}", "seed=0").output
         assert "its rows copied" not in out and "sweep: 1/1 jobs done" in out, case
         assert not any("copied_from" in json.loads(p.read_text()) for p in again.glob("*/results.json"))
+    assert set(copied["kt"]["libraries"]) == {"numpy", "scipy", "scikit-learn", "numba"}
+
+
+def test_jobs_with_a_model_of_ones_own_always_run_never_copy_a_twin(tmp_path):
+    """A digest of a class's module does not cover the helpers it imports (a review edited one
+    between two jobs and the second took the first's old rows): such jobs always run."""
+    tests = Path(__file__).resolve().parent
+    env = {**_env(), "PYTHONPATH": os.pathsep.join([str(tests), os.environ.get("PYTHONPATH", "")])}
+    args = [_kt_run(), "-m", "transfer=none", "transfer.threshold=0.005,0.01", "seed=0", *TINY,
+            "explorer.model_class=models_of_our_own.Affine", f"hydra.sweep.dir={tmp_path / 'own'}"]
+    done = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "rows copied" not in done.stdout + done.stderr
+    assert len(list((tmp_path / "own").glob("*/results.csv"))) == 2
 
 
 def test_joblib_matches_basic_and_draws_no_bars_in_workers(tmp_path, reference):
