@@ -393,20 +393,20 @@ def _finished_twin(settings, output_dir: Path, classes: dict):
     library versions, and its file read whole against its checksum; only scratch jobs and jobs
     with such options look, and none with a class of one's own (a digest of its module does not
     cover the code it imports, so such jobs always run)."""
-    from kt.results import ResultsError, read_record, read_results
+    from kt.results import ResultsError, read_results
 
     if not _in_sweep() or classes or (settings.transfer.method != "none" and not settings.ineffective_options()):
         return None  # a class of one's own: its module's digest does not cover what it imports
     science = json.dumps(settings.science(), sort_keys=True)  # typed: 1, 1.0 and true differ
     kt_record = _kt_record(classes)
     try:
-        siblings = sorted(p for p in output_dir.parent.iterdir() if p.is_dir() and p != output_dir)
+        siblings = sorted((p, read_record(p)) for p in output_dir.parent.iterdir()
+                          if p.is_dir() and p != output_dir)
     except OSError:
         return None
     # Jobs that ran before copies of them: a copy's source may since have been deleted.
-    siblings.sort(key=lambda p: "copied_from" in read_record(p))
-    for folder in siblings:
-        record = read_record(folder)
+    siblings.sort(key=lambda sibling: "copied_from" in sibling[1])
+    for folder, record in siblings:
         if (json.dumps(record.get("settings"), sort_keys=True) != science or record.get("label") != settings.run_label
                 or record.get("seed") != settings.seed or record.get("kt") != kt_record
                 or not isinstance(record.get("rows"), int) or "sha256" not in record):
