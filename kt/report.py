@@ -1052,8 +1052,9 @@ def experiment_table(frame, experiment, robot) -> str:
     # The step at the transfer within each run: the evaluation after it less the one just before.
     step = (frame["reaching_rate"] - frame["reaching_rate_before_transfer"]
             if "reaching_rate_before_transfer" in frame.columns else pd.Series(np.nan, index=frame.index))
+    stepped = bool(step.notna().any())
     header = ["label", "seeds"] + [f"{t:g} s" for t in times] + [f"final ({total:g} s)"]
-    if step.notna().any():
+    if stepped:
         header.append("step at the transfer")
     # Transfer accuracy counts mapped points within the reaching tolerance (evaluation.tolerance).
     header += [c.replace("_", " ") + (f" (≤ {tolerance_text(frame, experiment, robot)})"
@@ -1069,7 +1070,7 @@ def experiment_table(frame, experiment, robot) -> str:
             found = rate_at(frame, experiment, label, end, robot)
             if found is not None:
                 row[-1] = f"{_fmt_stat(*found[:2])}, at {end:g} s"
-        if step.notna().any():
+        if stepped:
             mine = step[(frame["label"] == label) & step.notna()]
             row.append("—" if mine.empty else
                        ("+" if mine.mean() >= 0 else "") + _fmt_stat(float(mine.mean()), float(mine.std(ddof=1))))
