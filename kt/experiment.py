@@ -168,17 +168,17 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
     z_target = np.hstack([q_t, x_t])
     z_source = np.hstack([q_t, source.forward(q_t)])  # the source replays the same commands
     cfg = settings.transfer
+    # Drawn whatever the map, so every map of a seed transfers the same source data: PA, LPA and
+    # a map of one's own differ by their map alone, paired by seed.
+    map_seed = int(rng.integers(2**31 - 1))
     params = {}
     if cfg.method == "lpa":
         params = dict(c_min=cfg.c_min, n_min=cfg.n_min, max_components=cfg.max_components,
                       n_restarts=cfg.n_restarts, reg_covar=cfg.reg_covar, motor_dims=d,
-                      random_state=int(rng.integers(2**31 - 1)))
+                      random_state=map_seed)
     elif cfg.map_class is not None:  # a map of one's own: map_params, and what LPA gets if it asks
         params = map_arguments(map_class(cfg.method, cfg.map_class), cfg.map_params, motor_dims=d,
-                               random_state=0)
-        if "random_state" in params and "random_state" not in cfg.map_params:
-            # Drawn as LPA's is, so the map sees LPA's source data for the seed (without, PA's).
-            params["random_state"] = int(rng.integers(2**31 - 1))
+                               random_state=map_seed)
     try:
         domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
     except Exception as error:

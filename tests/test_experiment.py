@@ -727,6 +727,25 @@ def test_a_map_class_of_ones_own_runs_as_kts_would(settings_for):
                                                   "transfer.map_class=maps_of_our_own.Shift").config_hash()
 
 
+def test_every_map_of_a_seed_transfers_the_same_source_data(settings_for, monkeypatch):
+    """PA, LPA and a map of one's own (with or without random_state) see one source draw per seed,
+    so two maps' runs differ by the map alone; another seed draws other data."""
+    import kt.experiment
+
+    drawn = []
+    real = kt.experiment.source_data
+    monkeypatch.setattr(kt.experiment, "source_data", lambda *a: drawn.append(real(*a)) or drawn[-1])
+    for overrides in (("transfer=pa",), ("transfer=lpa",),
+                      ("transfer=pa", "transfer.method=mypa", "transfer.map_class=maps_of_our_own.WrappedPA"),
+                      ("transfer=pa", "transfer.method=shift", "transfer.map_class=maps_of_our_own.Shift"),
+                      ("transfer=pa", "seed=1")):
+        quiet_run(settings_for(*SMALL, *overrides))
+    assert len(drawn) == 5
+    for other in drawn[1:4]:
+        np.testing.assert_array_equal(other, drawn[0])
+    assert not np.array_equal(drawn[4], drawn[0])
+
+
 @pytest.mark.parametrize("overrides, message", [
     (("transfer.method=mine", "transfer.map_class=maps_of_our_own.Missing"),
      "transfer.map_class='maps_of_our_own.Missing' is not allowed: module maps_of_our_own has no Missing"),
