@@ -262,20 +262,41 @@ def _robot_file_problem(path: str, _mtime_ns: int) -> str | None:
     return missing_section(OmegaConf.to_container(OmegaConf.create(text)) or {}, path)
 
 
-def _warn_of_another_robots_schedule() -> None:
+def _warn_of_another_robots_schedule(settings) -> None:
     """``robot=three_link`` alone runs the default schedule, the two-link robots' (1000 s,
     transfer at 180 s): warn when the chosen robot has a schedule of its own name that was not
-    chosen, and neither a preset nor the command line (``schedule=``, ``schedule.*``) chose one."""
+    chosen (``schedule=``, or a preset), unless the command line set every key in which the two
+    schedules differ. ``robot=three_link schedule.duration=120`` still transfers at the two-link
+    schedule's 180 s: the warning names the keys that came from it."""
+    from importlib import resources
+
+    from omegaconf import OmegaConf
+
     from kt.robots import config_options
 
     if not HydraConfig.initialized():
         return
     runtime, overrides = HydraConfig.get().runtime, HydraConfig.get().overrides.task
     robot, schedule = runtime.choices.get("robot"), runtime.choices.get("schedule")
-    if robot != schedule and robot in config_options("schedule") and runtime.choices.get("experiment") is None \
-            and not any(o.lstrip("+~").startswith(("schedule=", "schedule.")) for o in overrides):
+    if robot == schedule or robot not in config_options("schedule") or runtime.choices.get("experiment") is not None \
+            or any(o.lstrip("+~").startswith("schedule=") for o in overrides):
+        return
+    own = OmegaConf.load(str(resources.files("kt.conf") / "schedule" / f"{robot}.yaml"))
+    given = {o.lstrip("+~").split("=")[0][len("schedule."):] for o in overrides
+             if o.lstrip("+~").startswith("schedule.")}
+    keys = ("duration", "eval_every") + (("transfer_at",) if settings.transfer.method != "none" else ())
+    kept = [k for k in keys
+            if k not in given and float(own.get(k, getattr(settings.schedule, k))) != getattr(settings.schedule, k)]
+    if not kept:
+        return
+    if not given:
         log.warning("robot=%s runs schedule=%s (the default); its own is schedule=%s (name "
                     "schedule=%s to keep this one without this warning)", robot, schedule, robot, schedule)
+        return
+    log.warning("robot=%s runs schedule=%s (the default) for %s; its own is schedule=%s (name "
+                "schedule=%s, or set %s, to keep this one without this warning)", robot, schedule,
+                ", ".join(f"schedule.{k}={getattr(settings.schedule, k):g}" for k in kept), robot,
+                schedule, " and ".join(f"schedule.{k}" for k in kept))
 
 
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
@@ -294,7 +315,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if not _in_sweep():
             _discard_unused_run_dir(output_dir)
         _fail(problem)
-    _warn_of_another_robots_schedule()
+    _warn_of_another_robots_schedule(settings)
     config_hash = settings.config_hash()
     results = output_dir / RESULTS_NAME
     suspect, damage = None, None  # a damaged results.csv's bytes, or those of one taken for this

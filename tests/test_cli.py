@@ -653,14 +653,20 @@ def test_a_robot_without_its_own_schedule_is_warned_of(tmp_path):
         ("alone", ("robot=three_link", "transfer=none")),
         ("named", ("robot=three_link", "schedule=two_link", *SMALL)),
         ("own", ("robot=three_link", "schedule=three_link", *SMALL)),
-        ("keys", ("robot=three_link", *SMALL)))]  # schedule.* set by hand: a choice too
+        ("keys", ("robot=three_link", *SMALL)),  # every schedule key set by hand: a choice too
+        ("scratch", ("robot=three_link", "transfer=none", "schedule.duration=60", "schedule.eval_every=30")),
+        ("some", ("robot=three_link", "schedule.duration=240", "schedule.eval_every=120")))]
     for cwd, _ in cases:
         cwd.mkdir()
-    alone, *chosen = run_driver(cases)
+    alone, *chosen, some = run_driver(cases)
     warning = ("robot=three_link runs schedule=two_link (the default); its own is schedule=three_link "
                "(name schedule=two_link to keep this one without this warning)")
-    assert alone.returncode == 0 and all(r.returncode == 0 for r in chosen)
+    assert alone.returncode == 0 and some.returncode == 0 and all(r.returncode == 0 for r in chosen)
     assert warning in alone.stdout + alone.stderr
+    # Some keys set: the others still come from the two-link schedule (the transfer at 180 s, not 900 s).
+    assert ("robot=three_link runs schedule=two_link (the default) for schedule.transfer_at=180; its own "
+            "is schedule=three_link (name schedule=two_link, or set schedule.transfer_at, to keep this one "
+            "without this warning)") in some.stdout + some.stderr
     assert not any("its own is schedule" in r.stdout + r.stderr for r in chosen)
 
 
