@@ -1,6 +1,6 @@
 """Compare the speed of the working tree's kt with kt at another commit, in one process.
 
-This machine's speed moves by up to a third between runs, so two `make bench` tables taken at
+This machine's speed moves by up to a factor 2 between runs, so two `make bench` tables taken at
 different times cannot show a 10 % change. Here both versions explore the same seeded model in
 the same process, their timings interleaved repeat by repeat, so a slow spell hits both alike:
 

@@ -6,7 +6,7 @@ K, (2) the accuracy binned by the distance (in joint space, as a fraction of eac
 from a transferred command to the nearest correspondence, and writes a figure of the transfer
 error over the target's workspace.
 
-    python scripts/coverage.py [--robot three_link] [--seeds 10] [--out docs/figures]
+    python scripts/coverage.py [--robot three_link] [--seeds 10] [--out outputs]
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--choices", nargs="+", default=["correspondence", "uniform", "babbling"])
-    parser.add_argument("--out", default="docs/figures")
+    parser.add_argument("--out", default="outputs")
     args = parser.parse_args(argv)
     jobs = [(args.robot, c, s) for c in args.choices for s in range(args.seeds)]
     with ProcessPoolExecutor(args.jobs) as pool:

@@ -4,7 +4,7 @@
 #
 #   n_jobs   how many jobs run at once. Default: $KT_JOBS if set, else -1 = one per core.
 #            Override with `hydra.launcher.n_jobs=2` or `KT_JOBS=2 kt-run -m ...`
-#            (`make reproduce JOBS=2` does the latter).
+#            (`make reproduce JOBS=2` sets how many presets run at once, not this).
 #
 # Why a full copy instead of extending the plugin's config: this file shadows the structured
 # config `hydra/launcher/joblib` that hydra-joblib-launcher registers (pkg://kt.conf comes before
