@@ -42,7 +42,8 @@ hydra:
   output_subdir: null
   run:
     # Not outputs/runs: make reproduce keeps its sweeps there and make plot reads all of it.
-    dir: outputs/single/${now:%Y-%m-%d_%H-%M-%S}
+    # To the microsecond: runs a script starts together get folders of their own.
+    dir: outputs/single/${now:%Y-%m-%d_%H-%M-%S-%f}
   sweep:
     dir: outputs/sweeps/${experiment}
     subdir: ${hydra:job.override_dirname}

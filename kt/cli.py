@@ -6,6 +6,7 @@ may be written, calls ``kt.experiment.run`` and hands the rows to ``kt.results``
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
@@ -190,6 +191,40 @@ def _file_state(path: Path):
     return stat.st_size, stat.st_mtime_ns
 
 
+LOCK_NAME = ".kt-run.lock"
+
+
+@contextlib.contextmanager
+def _folder_lock(output_dir: Path):
+    """Hold an exclusive lock on the job folder's ``.kt-run.lock`` while kt-run checks that no
+    one wrote results there meanwhile and writes its own: two kt-runs finishing in one folder at
+    the same moment (started in the same second, or given one hydra.run.dir) cannot both pass
+    the check, so the later one is refused and neither's results are lost. Without ``fcntl``, or
+    on a file system without locks, the check runs unlocked, as before."""
+    try:
+        import fcntl
+
+        output_dir.mkdir(parents=True, exist_ok=True)  # write_results would make it too
+        handle = open(output_dir / LOCK_NAME, "a")
+    except (ImportError, OSError):
+        handle = None
+    if handle is None:
+        yield
+        return
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX)  # released when the file closes
+        except OSError:
+            pass
+        yield
+
+
+def _refuse_if_written_meanwhile(results: Path, state_before) -> None:
+    if _file_state(results) != state_before:
+        _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
+              "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
+
+
 def _discard_unused_run_dir(output_dir: Path) -> None:
     """Remove what Hydra wrote into a run directory for a run that never started (a bad value)."""
     if (output_dir / RESULTS_NAME).exists():
@@ -346,20 +381,22 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             _fail(f"{results} already holds results of a different configuration{differences}; refusing "
                   "to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
                   error=OutputExists)
+    state_before = _file_state(results)
     classes = _own_classes(settings)  # before the run: the code this process imported
     if suspect is None and (twin := _finished_twin(settings, output_dir, classes)) is not None:
         for sentence in settings.ineffective_options():  # as the run would have said them
             log.warning("%s", sentence)
         folder, text, record = twin
-        _save_record(cfg, output_dir)
-        write_results_text(output_dir, text, record["rows"], config_hash,
-                           meta={**{k: record[k] for k in ("label", "seed", "kt", "settings")},
-                                 "wall_seconds": 0.0, "copied_from": folder.name})
+        with _folder_lock(output_dir):
+            _refuse_if_written_meanwhile(results, state_before)
+            _save_record(cfg, output_dir)
+            write_results_text(output_dir, text, record["rows"], config_hash,
+                               meta={**{k: record[k] for k in ("label", "seed", "kt", "settings")},
+                                     "wall_seconds": 0.0, "copied_from": folder.name})
         log.info("%s seed %d: the same run as %s, finished (they differ only in options that do "
                  "nothing here): its rows copied, not run again (its kt-run.log has the run's "
                  "warnings) -> %s", settings.run_label, settings.seed, folder.name, results)
         return results
-    state_before = _file_state(results)
     bar, update = _progress_bar(settings.schedule.duration)
     started = time.perf_counter()
     try:
@@ -370,21 +407,21 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - started
-    if _file_state(results) != state_before:
-        _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
-              "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
-    if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
-        # A damaged file (perhaps edited by hand), or not this job's interrupted write after all
-        # (a copied file with the same label, seed and length): kept beside the new results.
-        kept = results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}")
-        os.replace(results, kept)
-        log.warning("%s held other rows than this configuration gives%s: kept as %s", results,
-                    "" if damage is not None else ", so it was not this job's interrupted write", kept.name)
-    _save_record(cfg, output_dir)
-    write_results(output_dir, rows, config_hash,
-                  meta={"label": settings.run_label, "seed": settings.seed, "wall_seconds": round(seconds, 3),
-                        "kt": _kt_record(classes),
-                        "settings": settings.science()})
+    with _folder_lock(output_dir):  # the check and the writes as one step
+        _refuse_if_written_meanwhile(results, state_before)
+        if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
+            # A damaged file (perhaps edited by hand), or not this job's interrupted write after
+            # all (a copied file with the same label, seed and length): kept beside the new results.
+            kept = results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}")
+            os.replace(results, kept)
+            log.warning("%s held other rows than this configuration gives%s: kept as %s", results,
+                        "" if damage is not None else ", so it was not this job's interrupted write",
+                        kept.name)
+        _save_record(cfg, output_dir)
+        write_results(output_dir, rows, config_hash,
+                      meta={"label": settings.run_label, "seed": settings.seed,
+                            "wall_seconds": round(seconds, 3), "kt": _kt_record(classes),
+                            "settings": settings.science()})
     last = rows[-1]
     log.info("%s seed %d: reaching rate %.3f at %g s (%.2f s wall) -> %s", settings.run_label,
              settings.seed, last["reaching_rate"], last["time"], seconds, results)

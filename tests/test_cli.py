@@ -293,6 +293,40 @@ def test_in_process_after_another_seed_equals_kt_run_alone(good_runs, compose, t
     assert json.loads((tmp_path / "zero" / META_NAME).read_text())["config_hash"] == recorded
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path, monkeypatch):
+    """Two kt-runs started in the same second share a run folder. Run A has passed its check that
+    no one wrote results meanwhile; run B, a whole job of another seed, finishes in the folder
+    before A writes. B must wait for A's writes and then be refused: unlocked, both exited 0 and
+    one run's results were lost (or the CSV of one beside the record of the other)."""
+    import threading
+
+    import kt.cli
+    from kt.results import read_results
+
+    folder, real_save, outcome = tmp_path / "run", kt.cli._save_record, {}
+
+    def run_b():
+        try:
+            outcome["b"] = kt.cli.run_job(compose(*SMALL, "seed=1"), folder)
+        except BaseException as error:  # refused: OutputExists, or SystemExit outside a sweep
+            outcome["b"] = error
+
+    def save_then_race(cfg, output_dir):
+        if "thread" not in outcome:  # A, inside its critical section: B runs a whole job now
+            outcome["thread"] = threading.Thread(target=run_b)
+            outcome["thread"].start()
+            outcome["thread"].join(timeout=4)  # B finishes within this unless the folder is locked
+        real_save(cfg, output_dir)
+
+    monkeypatch.setattr(kt.cli, "_save_record", save_then_race)
+    assert kt.cli.run_job(compose(*SMALL, "seed=0"), folder) is not None
+    outcome["thread"].join()
+    assert isinstance(outcome["b"], (kt.cli.OutputExists, SystemExit)), outcome["b"]
+    assert set(read_results(folder / RESULTS_NAME)["seed"]) == {0}
+    assert json.loads((folder / META_NAME).read_text())["seed"] == 0
+
+
 def test_a_threshold_that_keeps_nothing_completes(reruns):
     import csv
 

@@ -279,7 +279,7 @@ def test_submitit_local_failures_are_said_on_the_console(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
-                    reason='hydra-ray-launcher is not installed (pip install "kt[ray]")')
+                    reason='hydra-ray-launcher is not installed (.venv/bin/pip install -e ".[ray]")')
 def test_ray_sweep_of_four_jobs(tmp_path, reference):
     sweep = tmp_path / "sweep"
     done = kt(tmp_path, sweep, "seed=range(4)", "hydra/launcher=ray",
