@@ -31,6 +31,7 @@ from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points,
 from kt.explore import Forgetting, GoalBabbling, gap_fraction, reachable_positions, workspace_cells
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse, OwnInverse
 from kt.robots import RobotPair
+from kt.threads import cpus
 from kt.transfer import make_map, map_class, transfer_accuracy
 
 log = logging.getLogger("kt")
@@ -373,6 +374,7 @@ def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns). Checks the
     settings first (``Settings.validate``: a ConfigError naming the bad value), as kt-run does."""
     settings.validate()
+    cpus()  # a bad KT_THREADS: a ValueError now, not at the first evaluation large enough to read it
     for sentence in settings.ineffective_options():  # e.g. the scratch job of a threshold sweep
         log.warning("%s", sentence)
     pair = settings.robot.pair()

@@ -550,6 +550,17 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         assert not (tmp_path / "sweep").exists()
 
 
+@pytest.mark.parametrize("value", ["0", "abc"])
+def test_a_thread_count_that_cannot_be_used_fails_in_one_line_before_the_run(kt_run, tmp_path, value):
+    """KT_THREADS=0 passed a two-link run unseen and stopped a three-link run mid-way with a
+    traceback: it is read only by evaluations of thousands of test points."""
+    result = kt_run(tmp_path, *SMALL, f"hydra.run.dir={tmp_path / 'run'}", env={"KT_THREADS": value})
+    lines = output_lines(result)
+    assert result.returncode == 2 and lines == [f"kt-run: error: KT_THREADS={value!r} is not allowed: "
+                                                "give a whole number of threads >= 1"], lines
+    assert not (tmp_path / "run").exists()
+
+
 def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is_made(kt_run, tmp_path,
                                                                                       monkeypatch):
     """KT_JOBS=0 or hydra.launcher.n_jobs=abc gave a 36-line traceback and left a sweep folder."""
