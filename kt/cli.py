@@ -238,6 +238,8 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
         log_file.unlink()
     elif log_file.is_file() and log_file.stat().st_size > size:  # only this run's lines go
         os.truncate(log_file, size)
+    if before.get("existed"):  # a folder there before kt-run, even an empty one, stays
+        return
     for folder in (output_dir, *_MADE_FOR_RUN):  # only while nothing else is there
         try:
             folder.rmdir()
@@ -819,7 +821,8 @@ def _unknown_key(schema, key: str) -> str | None:
 
 _MADE_FOR_RUN: list[Path] = []  # the run directory's parents that did not exist before kt-run
 # The run directory given as hydra.run.dir as it was before kt-run: its absolute path ("dir"),
-# whether it held a .hydra record ("record"), and the sizes of its log files ("logs").
+# whether it existed ("existed") and held a .hydra record ("record"), and the sizes of its log
+# files ("logs").
 _BEFORE_RUN: dict = {}
 
 
@@ -839,7 +842,7 @@ def _check_output_dir(args: list[str]) -> str | None:
         if key == "hydra.run.dir":
             _MADE_FOR_RUN[:] = [p.absolute() for p in made[1:]]
             _BEFORE_RUN.clear()
-            _BEFORE_RUN.update(dir=os.path.abspath(path), record=(path / ".hydra").exists(),
+            _BEFORE_RUN.update(dir=os.path.abspath(path), existed=path.exists(), record=(path / ".hydra").exists(),
                                logs={p.name: p.stat().st_size for p in path.glob("*.log")} if path.is_dir() else {})
         try:
             path.mkdir(parents=True, exist_ok=True)

@@ -808,12 +808,15 @@ def test_a_refused_run_leaves_what_was_there_and_odd_labels_resume(tmp_path):
     (tmp_path / "a" / "run" / "kt-run.log").write_text("an earlier log\n")
     (tmp_path / "b").mkdir()
     (tmp_path / "c").mkdir()
-    refused, preset, first, again = run_driver([
+    (tmp_path / "d" / "run").mkdir(parents=True)  # an empty folder of one's own: it stays too
+    refused, preset, first, again, empty = run_driver([
         (tmp_path / "a", ("seed=-1", *SMALL)),
         (tmp_path / "b", ("experiment=fig3a", "condition=null", *SMALL)),
         (tmp_path / "c", ("label=NA", *SMALL)),
-        (tmp_path / "c", ("label=NA", *SMALL))])
-    assert refused.returncode == 2
+        (tmp_path / "c", ("label=NA", *SMALL)),
+        (tmp_path / "d", ("seed=-1", *SMALL))])
+    assert refused.returncode == 2 and empty.returncode == 2
+    assert (tmp_path / "d" / "run").is_dir() and not any((tmp_path / "d" / "run").iterdir())
     assert (tmp_path / "a" / "run" / ".hydra" / "config.yaml").read_text() == "x\n"
     assert (tmp_path / "a" / "run" / "kt-run.log").read_text() == "an earlier log\n"
     assert preset.returncode == 2 and "experiment=fig3a is not allowed without -m" in output_lines(preset)[0]
