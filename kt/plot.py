@@ -499,6 +499,12 @@ def main(argv=None) -> int:
     except (ResultsError, _Refused) as error:
         _say(f"error: {error}")
         return 2
+    try:  # before drawing: an unwritable --out is one sentence, not one error per figure
+        (out / "figures").mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        _say(f"error: cannot write into --out {out}: {error.strerror or error}; give a folder "
+             "this user can create or write into")
+        return 2
     frame, notes = report.prepare(loaded)
     for note in notes:
         _say(f"warning: {note}")

@@ -464,6 +464,14 @@ def test_out_pointing_at_an_input_is_refused(fig3_runs, capsys):
     assert not list(fig3_runs.rglob("report.md"))
 
 
+def test_an_out_folder_that_cannot_be_made_is_one_sentence(fig3_runs, capsys):
+    """--out /proc/foo printed an error per figure, then one for report.md."""
+    assert plot.main([str(fig3_runs), "--out", "/proc/kt-plot-test"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == ["kt-plot: error: cannot write into --out /proc/kt-plot-test: No such file or "
+                     "directory; give a folder this user can create or write into"], lines
+
+
 def test_report_without_any_known_experiment(tmp_path):
     write_condition(tmp_path, "custom", "scratch", scratch_rate)
     text = report.build_report(load_all([tmp_path]))
