@@ -208,7 +208,7 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         # default a transfer maps as many source samples as the run is long).
         keys = set.union(*(set(p) for p in parsed.values()))
         if all(p.get("transfer.method") == "none" or p.get("transfer.n_source") is not None
-               for p in parsed.values()):
+               for p in parsed.values()) and _lengths_line_up(frame, list(parsed)):
             keys -= SAME_CURVE_KEYS
         keys = sorted(keys)
         # Keys that differ among the files that recorded them; beside a preset, also the keys
@@ -244,6 +244,20 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     if renamed:
         frame["label"] = [renamed.get(source, label) for source, label in zip(frame["source_file"], frame["label"])]
     return frame
+
+
+def _lengths_line_up(frame, sources) -> bool:
+    """Whether each run's evaluation times are all evaluation times of the longest run, so a
+    shorter run's rows are the longer runs' up to its end. A 270 s run beside 600 s runs,
+    evaluated every 60 s, has a last row at 270 s that no longer run has: merged, that point
+    would be its seed's alone, a kink in the mean curve."""
+    times = {source: np.sort(rows["time"].to_numpy(dtype=float))
+             for source, rows in frame[frame["source_file"].isin(sources)].groupby("source_file")}
+    if not times:
+        return True
+    longest = max(times.values(), key=lambda t: t[-1] if len(t) else -np.inf)
+    return all(len(t) == 0 or np.isclose(t[:, None], longest[None, :], rtol=0, atol=_TOL).any(axis=1).all()
+               for t in times.values())
 
 
 def _setting(value) -> str:
@@ -1061,15 +1075,21 @@ def experiment_table(frame, experiment, robot) -> str:
                                       if c == "transfer_accuracy" else "") for c in extra]
     rows = []
     for label in table.index:
-        row = [label, int(table.at[label, "seeds"])]
+        seeds = int(table.at[label, "seeds"])
+        row = [label, seeds]
+
+        def cell(found):  # a cell over fewer seeds than the label's (runs of other lengths) says so
+            text = _fmt_stat(*found[:2])
+            return text if found[2] >= seeds else f"{text} ({found[2]} of {seeds} seeds)"
+
         for t in times + [total]:
             found = rate_at(frame, experiment, label, t, robot)
-            row.append("—" if found is None else _fmt_stat(*found[:2]))
+            row.append("—" if found is None else cell(found))
         if row[-1] == "—":  # a shorter run: its own final, with its time
             end = float(_select(frame, experiment, robot, label)["time"].max())
             found = rate_at(frame, experiment, label, end, robot)
             if found is not None:
-                row[-1] = f"{_fmt_stat(*found[:2])}, at {end:g} s"
+                row[-1] = f"{cell(found)}, at {end:g} s"
         if stepped:
             mine = step[(frame["label"] == label) & step.notna()]
             row.append("—" if mine.empty else

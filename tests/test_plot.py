@@ -226,6 +226,21 @@ def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
     assert len(k3) == 2 * len(long)  # the short runs' rows are the long runs' own
     without_k5 = report.prepare(load_all([runs / "d300", runs / "d600"]))[0]
     assert set(without_k5["label"]) == {"scratch"}
+    # A seed with the short run alone: the later cells are over fewer seeds, and say so.
+    write_results(runs / "d300" / "2", rows_for("custom", "scratch", 2, scratch_rate, times=short),
+                  meta={"settings": {**scratch, "schedule.duration": 300.0}})
+    table = report.experiment_table(report.prepare(load_all([runs / "d300", runs / "d600"]))[0],
+                                    "custom", "two_link")
+    row = next(line for line in table.splitlines() if line.startswith("| scratch |"))
+    assert row.split(" | ")[1] == "3" and row.count("(2 of 3 seeds)") == 3, row  # 360 s, 480 s, final
+    assert "240 s" in table and row.split(" | ")[3].count("seeds") == 0, row  # 240 s: all three
+    # A run whose last row is no evaluation time of the longer runs (270 s against every 60 s) is
+    # no first part of them: merged, its last point would be its seed's alone.
+    odd = (*short[:-1], 270.0)
+    write_results(runs / "d270" / "0", rows_for("custom", "scratch", 0, scratch_rate, times=odd),
+                  meta={"settings": {**scratch, "schedule.duration": 270.0}})
+    assert set(report.prepare(load_all([runs / "d270", runs / "d600"]))[0]["label"]) == {
+        "scratch schedule.duration=270", "scratch schedule.duration=600"}
     for n_source, label in ((None, "lpa@60"), (500, "lpa@60 n=500")):
         for times in (short, long):
             write_results(transfers / label / f"d{times[-1]:g}",
