@@ -147,10 +147,13 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     # Past tab10's 10 colours they come round again: dashed the second time, dotted the third.
     styles = {**{lab: ("-", "--", ":", "-.")[(i // 10) % 4] for i, lab in enumerate(others)},
               **(styles or {})}
-    stats = _with_transfer_steps(report.curve_stats(frame, experiment, robot),
-                                 report.before_transfer_stats(frame, experiment, robot))
+    plain = report.curve_stats(frame, experiment, robot)
+    stats = _with_transfer_steps(plain, report.before_transfer_stats(frame, experiment, robot))
     counts = [int(table.at[label, "seeds"]) for label in labels]
-    names = [label if n == max(counts) else f"{label} (n={n})" for label, n in zip(labels, counts)]
+    fewest = plain.groupby("label")["n"].min()  # a curve's later points over fewer seeds (shorter runs)
+    names = [label if n == max(counts) and fewest.get(label, n) >= n
+             else f"{label} (n={n})" if fewest.get(label, n) >= n
+             else f"{label} (n={int(fewest[label])}–{n})" for label, n in zip(labels, counts)]
     # Many curves, or long names (variants: 'lpa@180 explorer.k=5'), get the legend beside the axes.
     longest = max(map(len, names), default=0)
     many = len(labels) > 7 or longest > 24
@@ -160,7 +163,7 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     width = 7.0 + (2.5 + 0.075 * max(longest - 24, 0)) * columns if many else 7.0
     figure = _new_figure(width, max(4.8, 0.22 * len(labels) / columns + 1.2))
     ax = figure.add_subplot()
-    for label, name in zip(labels, names):  # "(n=N)": an under-seeded condition
+    for label, name in zip(labels, names):  # "(n=N)": an under-seeded condition; "(n=2–3)": in part
         curve = stats[stats["label"] == label]
         spread = curve["std"].fillna(0.0)
         ax.plot(curve["time"], curve["mean"], color=colors[label], lw=1.8,

@@ -234,6 +234,8 @@ def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
     row = next(line for line in table.splitlines() if line.startswith("| scratch |"))
     assert row.split(" | ")[1] == "3" and row.count("(2 of 3 seeds)") == 3, row  # 360 s, 480 s, final
     assert "240 s" in table and row.split(" | ")[3].count("seeds") == 0, row  # 240 s: all three
+    figure = plot.custom_figure(report.prepare(load_all([runs / "d300", runs / "d600"]))[0], "custom", "two_link")
+    assert [t.get_text() for t in figure.axes[0].get_legend().get_texts()] == ["scratch (n=2–3)"]
     # A run whose last row is no evaluation time of the longer runs (270 s against every 60 s) is
     # no first part of them: merged, its last point would be its seed's alone.
     odd = (*short[:-1], 270.0)
