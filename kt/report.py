@@ -208,7 +208,7 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         # default a transfer maps as many source samples as the run is long).
         keys = set.union(*(set(p) for p in parsed.values()))
         if all(p.get("transfer.method") == "none" or p.get("transfer.n_source") is not None
-               for p in parsed.values()) and _lengths_line_up(frame, list(parsed)):
+               for p in parsed.values()) and _lengths_line_up(frame, parsed):
             keys -= SAME_CURVE_KEYS
         keys = sorted(keys)
         # Keys that differ among the files that recorded them; beside a preset, also the keys
@@ -246,18 +246,25 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     return frame
 
 
-def _lengths_line_up(frame, sources) -> bool:
-    """Whether each run's evaluation times are all evaluation times of the longest run, so a
-    shorter run's rows are the longer runs' up to its end. A 270 s run beside 600 s runs,
-    evaluated every 60 s, has a last row at 270 s that no longer run has: merged, that point
-    would be its seed's alone, a kink in the mean curve."""
-    times = {source: np.sort(rows["time"].to_numpy(dtype=float))
-             for source, rows in frame[frame["source_file"].isin(sources)].groupby("source_file")}
-    if not times:
-        return True
-    longest = max(times.values(), key=lambda t: t[-1] if len(t) else -np.inf)
-    return all(len(t) == 0 or np.isclose(t[:, None], longest[None, :], rtol=0, atol=_TOL).any(axis=1).all()
-               for t in times.values())
+def _lengths_line_up(frame, parsed: dict) -> bool:
+    """Whether, among the runs that agree on every key but their length, each run's evaluation
+    times are all evaluation times of the longest, so a shorter run's rows are the longer runs'
+    up to its end. A 270 s run beside 600 s runs of its configuration, evaluated every 60 s, has
+    a last row at 270 s that no longer run has: merged, that point would be its seed's alone, a
+    kink in the mean curve. (Runs that differ in another key are kept apart by it anyway.)"""
+    groups = {}
+    for source, settings in parsed.items():
+        rest = {k: v for k, v in settings.items() if k not in SAME_CURVE_KEYS}
+        groups.setdefault(json.dumps(rest, sort_keys=True), []).append(source)
+    rows = frame[frame["source_file"].isin(list(parsed))]
+    times = {source: np.sort(group["time"].to_numpy(dtype=float)) for source, group in rows.groupby("source_file")}
+    for sources in groups.values():
+        found = [times[s] for s in sources if s in times and len(times[s])]
+        longest = max(found, key=lambda t: t[-1], default=None)
+        if longest is not None and not all(
+                np.isclose(t[:, None], longest[None, :], rtol=0, atol=_TOL).any(axis=1).all() for t in found):
+            return False
+    return True
 
 
 def _setting(value) -> str:

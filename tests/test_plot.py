@@ -243,6 +243,11 @@ def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
                   meta={"settings": {**scratch, "schedule.duration": 270.0}})
     assert set(report.prepare(load_all([runs / "d270", runs / "d600"]))[0]["label"]) == {
         "scratch schedule.duration=270", "scratch schedule.duration=600"}
+    # ... but a 270 s run of another configuration, which that key keeps apart, splits no lengths.
+    write_results(runs / "k5_270", rows_for("custom", "scratch", 0, scratch_rate, times=odd),
+                  meta={"settings": {**scratch, "explorer.k": 5, "schedule.duration": 270.0}})
+    assert set(report.prepare(load_all([runs / "d300", runs / "d600", runs / "k5_270"]))[0]["label"]) == {
+        "scratch explorer.k=3", "scratch explorer.k=5"}
     for n_source, label in ((None, "lpa@60"), (500, "lpa@60 n=500")):
         for times in (short, long):
             write_results(transfers / label / f"d{times[-1]:g}",
