@@ -338,11 +338,12 @@ def _warn_of_another_robots_schedule(settings) -> None:
 
 def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     """Validate, run and write one job; return the results path (None if it was already done)."""
-    from kt.experiment import run
+    from kt.experiment import check_threads, run
 
     try:
         overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else ()
         settings = settings_from_config(cfg, overrides)
+        check_threads()  # also as a job's hydra.job.env_set.KT_THREADS sets it
     except ConfigError as error:
         if not _in_sweep():
             _discard_unused_run_dir(output_dir)

@@ -370,11 +370,19 @@ def _warn_if_fine_goal_cells(settings, arm, region) -> None:
                 f" (explorer.goal_cell={coarser:.3g} fills it)" if coarser else "")
 
 
+def check_threads() -> None:
+    """A ConfigError (kt-run's one sentence) if ``KT_THREADS`` cannot be used."""
+    try:
+        cpus()
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+
+
 def run(settings: Settings, progress=None) -> list[dict]:
     """Run the whole schedule; return one row per evaluation (INTERFACE.md columns). Checks the
     settings first (``Settings.validate``: a ConfigError naming the bad value), as kt-run does."""
     settings.validate()
-    cpus()  # a bad KT_THREADS: a ValueError now, not at the first evaluation large enough to read it
+    check_threads()  # a bad KT_THREADS: now, not at the first evaluation large enough to read it
     for sentence in settings.ineffective_options():  # e.g. the scratch job of a threshold sweep
         log.warning("%s", sentence)
     pair = settings.robot.pair()

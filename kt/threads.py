@@ -11,7 +11,8 @@ import os
 import threading
 
 MIN_ROWS = 4096  # rows below which one thread beats handing rows out (start-up is ~0.1 ms)
-MAX_THREADS = 8
+MAX_THREADS = 8  # by default, at most this many
+MAX_CHOSEN = 256  # KT_THREADS at most: 20000 made each large evaluation start 20000 threads
 
 
 def cpus() -> int:
@@ -19,10 +20,11 @@ def cpus() -> int:
     already runs a job per CPU), else the CPUs this process may run on, at most ``MAX_THREADS``."""
     chosen = os.environ.get("KT_THREADS", "").strip()
     if chosen:
-        count = int(chosen) if chosen.isdigit() else 0  # "-2", "many" and "0" are all refused
-        if count < 1:
+        # "-2", "many", "0" and "²" (a digit to str.isdigit, not to int) are all refused
+        count = int(chosen) if chosen.isascii() and chosen.isdigit() else 0
+        if not 1 <= count <= MAX_CHOSEN:
             raise ValueError(f"KT_THREADS={chosen!r} is not allowed: give a whole number of "
-                             "threads >= 1")
+                             f"threads from 1 to {MAX_CHOSEN}")
         return count
     try:
         count = len(os.sched_getaffinity(0))

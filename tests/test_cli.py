@@ -550,15 +550,28 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         assert not (tmp_path / "sweep").exists()
 
 
-@pytest.mark.parametrize("value", ["0", "abc"])
-def test_a_thread_count_that_cannot_be_used_fails_in_one_line_before_the_run(kt_run, tmp_path, value):
+@pytest.mark.parametrize("value, where", [("0", "env"), ("abc", "env"), ("²", "env"), ("20000", "env"),
+                                          ("0", "hydra.job.env_set")])
+def test_a_thread_count_that_cannot_be_used_fails_in_one_line_before_the_run(kt_run, tmp_path, value, where):
     """KT_THREADS=0 passed a two-link run unseen and stopped a three-link run mid-way with a
-    traceback: it is read only by evaluations of thousands of test points."""
-    result = kt_run(tmp_path, *SMALL, f"hydra.run.dir={tmp_path / 'run'}", env={"KT_THREADS": value})
+    traceback: it is read only by evaluations of thousands of test points. Set for the job by
+    Hydra (hydra.job.env_set), it passed kt-run's start and raised from run()."""
+    given = dict(env={"KT_THREADS": value}) if where == "env" else {}
+    extra = () if where == "env" else (f"+hydra.job.env_set.KT_THREADS={value}",)
+    result = kt_run(tmp_path, *SMALL, *extra, f"hydra.run.dir={tmp_path / 'run'}", **given)
     lines = output_lines(result)
     assert result.returncode == 2 and lines == [f"kt-run: error: KT_THREADS={value!r} is not allowed: "
-                                                "give a whole number of threads >= 1"], lines
+                                                "give a whole number of threads from 1 to 256"], lines
     assert not (tmp_path / "run").exists()
+
+
+def test_run_in_python_refuses_a_thread_count_that_cannot_be_used(monkeypatch):
+    from kt.config import ConfigError, Settings
+    from kt.experiment import run
+
+    monkeypatch.setenv("KT_THREADS", "0")
+    with pytest.raises(ConfigError, match="KT_THREADS='0' is not allowed"):
+        run(Settings())
 
 
 def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is_made(kt_run, tmp_path,
