@@ -299,12 +299,14 @@ def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path
     no one wrote results meanwhile; run B, a whole job of another seed, finishes in the folder
     before A writes. B must wait for A's writes and then be refused: unlocked, both exited 0 and
     one run's results were lost (or the CSV of one beside the record of the other)."""
+    import contextlib
     import threading
 
     import kt.cli
     from kt.results import read_results
 
-    folder, real_save, outcome = tmp_path / "run", kt.cli._save_record, {}
+    folder, real_save, real_lock, outcome = tmp_path / "run", kt.cli._save_record, kt.cli._folder_lock, {}
+    b_at_lock = threading.Event()
 
     def run_b():
         try:
@@ -312,14 +314,23 @@ def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path
         except BaseException as error:  # refused: OutputExists, or SystemExit outside a sweep
             outcome["b"] = error
 
+    @contextlib.contextmanager
+    def spied_lock(output_dir):
+        if threading.current_thread() is outcome.get("thread"):
+            b_at_lock.set()  # B has run its job and is about to check and write
+        with real_lock(output_dir):
+            yield
+
     def save_then_race(cfg, output_dir):
         if "thread" not in outcome:  # A, inside its critical section: B runs a whole job now
             outcome["thread"] = threading.Thread(target=run_b)
             outcome["thread"].start()
-            outcome["thread"].join(timeout=4)  # B finishes within this unless the folder is locked
+            assert b_at_lock.wait(timeout=120)
+            outcome["thread"].join(timeout=1)  # unlocked, B's writes take milliseconds
         real_save(cfg, output_dir)
 
     monkeypatch.setattr(kt.cli, "_save_record", save_then_race)
+    monkeypatch.setattr(kt.cli, "_folder_lock", spied_lock)
     assert kt.cli.run_job(compose(*SMALL, "seed=0"), folder) is not None
     outcome["thread"].join()
     assert isinstance(outcome["b"], (kt.cli.OutputExists, SystemExit)), outcome["b"]
@@ -709,11 +720,11 @@ def test_a_robot_without_its_own_schedule_is_warned_of(tmp_path):
     """robot=three_link alone ran the two-link schedule (transfer at 180 s, not 900 s), silently."""
     cases = [(tmp_path / name, args) for name, args in (
         ("alone", ("robot=three_link", "transfer=none")),
-        ("named", ("robot=three_link", "schedule=two_link", *SMALL)),
+        ("named", ("robot=three_link", "schedule=two_link", "transfer=none", "schedule.eval_every=30")),
         ("own", ("robot=three_link", "schedule=three_link", *SMALL)),
         ("keys", ("robot=three_link", *SMALL)),  # every schedule key set by hand: a choice too
         ("scratch", ("robot=three_link", "transfer=none", "schedule.duration=60", "schedule.eval_every=30")),
-        ("some", ("robot=three_link", "schedule.duration=240", "schedule.eval_every=120")))]
+        ("some", ("robot=three_link", "++schedule.duration=240", "schedule.eval_every=120")))]
     for cwd, _ in cases:
         cwd.mkdir()
     alone, *chosen, some = run_driver(cases)
@@ -822,14 +833,17 @@ def test_a_refused_run_leaves_what_was_there_and_odd_labels_resume(tmp_path):
     (tmp_path / "b").mkdir()
     (tmp_path / "c").mkdir()
     (tmp_path / "d" / "run").mkdir(parents=True)  # an empty folder of one's own: it stays too
-    refused, preset, first, again, empty = run_driver([
+    (tmp_path / "e").mkdir()
+    refused, preset, first, again, empty, made = run_driver([
         (tmp_path / "a", ("seed=-1", *SMALL)),
         (tmp_path / "b", ("experiment=fig3a", "condition=null", *SMALL)),
         (tmp_path / "c", ("label=NA", *SMALL)),
         (tmp_path / "c", ("label=NA", *SMALL)),
-        (tmp_path / "d", ("seed=-1", *SMALL))])
-    assert refused.returncode == 2 and empty.returncode == 2
+        (tmp_path / "d", ("seed=-1", *SMALL)),
+        (tmp_path / "e", ("seed=-1", *SMALL))])  # no run folder before: the one it made goes
+    assert refused.returncode == 2 and empty.returncode == 2 and made.returncode == 2
     assert (tmp_path / "d" / "run").is_dir() and not any((tmp_path / "d" / "run").iterdir())
+    assert (tmp_path / "e").is_dir() and not (tmp_path / "e" / "run").exists()
     assert (tmp_path / "a" / "run" / ".hydra" / "config.yaml").read_text() == "x\n"
     assert (tmp_path / "a" / "run" / "kt-run.log").read_text() == "an earlier log\n"
     assert preset.returncode == 2 and "experiment=fig3a is not allowed without -m" in output_lines(preset)[0]

@@ -732,9 +732,11 @@ def test_every_map_of_a_seed_transfers_the_same_source_data(settings_for, monkey
     so two maps' runs differ by the map alone; another seed draws other data."""
     import kt.experiment
 
-    drawn = []
-    real = kt.experiment.source_data
+    drawn, seeds = [], []
+    real, real_fit = kt.experiment.source_data, kt.experiment.fit_domain_map
     monkeypatch.setattr(kt.experiment, "source_data", lambda *a: drawn.append(real(*a)) or drawn[-1])
+    monkeypatch.setattr(kt.experiment, "fit_domain_map",
+                        lambda method, params, *a: seeds.append(params.get("random_state")) or real_fit(method, params, *a))
     for overrides in (("transfer=pa",), ("transfer=lpa",),
                       ("transfer=pa", "transfer.method=mypa", "transfer.map_class=maps_of_our_own.WrappedPA"),
                       ("transfer=pa", "transfer.method=shift", "transfer.map_class=maps_of_our_own.Shift"),
@@ -744,6 +746,9 @@ def test_every_map_of_a_seed_transfers_the_same_source_data(settings_for, monkey
     for other in drawn[1:4]:
         np.testing.assert_array_equal(other, drawn[0])
     assert not np.array_equal(drawn[4], drawn[0])
+    # LPA's mixture seed is the transfer stream's first draw, as before (LPA's rows unchanged).
+    transfer_stream = np.random.default_rng(np.random.SeedSequence(0)).spawn(3)[1]
+    assert seeds[:4] == [None, int(transfer_stream.integers(2**31 - 1)), None, None], seeds
 
 
 @pytest.mark.parametrize("overrides, message", [
