@@ -230,6 +230,8 @@ def read_results(path) -> pd.DataFrame:
         )
     frame["source_file"] = str(path)
     frame["settings"] = _recorded_settings(record)
+    written_by = record.get("kt") if isinstance(record.get("kt"), dict) else {}
+    frame["kt_sources"] = str(written_by.get("sources") or "")  # "" before kt recorded it
     return frame
 
 

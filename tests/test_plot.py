@@ -736,6 +736,23 @@ def test_results_of_an_older_kt_without_the_before_transfer_columns_plot_as_a_sl
     assert times(alone).count(180.0) == 2
 
 
+def test_runs_of_one_label_written_by_other_kt_code_are_named_in_a_note(tmp_path):
+    """A rerun after kt changed skips finished jobs (their config is the same), so a curve can mix
+    runs of two versions of kt's code without a word (seeding changed for PA, 2026-12-17)."""
+    for seed, sources in ((0, "aaaa"), (1, "aaaa")):
+        write_results(tmp_path / "same" / str(seed), rows_for("custom", "pa@180", seed, scratch_rate),
+                      meta={"kt": {"version": "x", "sources": sources}})
+    assert not any("versions of kt's code" in n for n in report.prepare(load_all([tmp_path]))[1])
+    write_results(tmp_path / "same" / "2", rows_for("custom", "pa@180", 2, scratch_rate),
+                  meta={"kt": {"version": "x", "sources": "bbbb"}})
+    write_results(tmp_path / "old" / "3", rows_for("custom", "pa@180", 3, scratch_rate))  # no record
+    notes = report.prepare(load_all([tmp_path]))[1]
+    assert [n for n in notes if "versions of kt's code" in n] == [
+        "custom / pa@180 holds runs written by 2 versions of kt's code (results.json kt.sources): "
+        "kt-run skips a finished job after kt changes, so if a change altered results, rerun the "
+        "label in a fresh folder"]
+
+
 def test_a_paper_preset_run_on_another_robot_is_kept_out_of_the_papers_figure_and_claims(tmp_path):
     """`kt-run -m experiment=fig3b robot.name=long ...` beside the two-link sweep: fig3b's curves
     and the Fig. 3 claims averaged both robots (and said "mean of 10 seeds" over 20 runs)."""
