@@ -29,6 +29,7 @@ from kt.numba_cache import sources_digest
 from kt.results import (RESULTS_NAME, atomic_write_text, completed_config_hash, read_record, results_text,
                         same_cells, write_results, write_results_text)
 from kt.sweep import JOB_SKIPPED
+from kt.threads import threads_problem
 
 log = logging.getLogger("kt")
 register_schemas()
@@ -907,19 +908,6 @@ def _check_jobs(args: list[str]) -> str | None:
     return None
 
 
-def _check_threads(args: list[str]) -> str | None:
-    """One sentence if ``KT_THREADS`` is not a whole number >= 1. It is read only when an
-    evaluation has thousands of test points, so a bad value passed a two-link run unseen and
-    stopped a three-link one mid-run with a traceback."""
-    from kt.threads import cpus
-
-    try:
-        cpus()
-    except ValueError as error:
-        return str(error)
-    return None
-
-
 _LAUNCHER_EXTRAS = {"ray": "ray"}  # launcher configs whose plugin is an optional extra of kt
 
 
@@ -957,7 +945,7 @@ def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
     message = (_check_config_files(args) or _check_overrides(args) or _check_launcher(args)
-               or _check_jobs(args) or _check_threads(args) or _check_output_dir(args)
+               or _check_jobs(args) or threads_problem() or _check_output_dir(args)
                or _check_single_preset(args))
     if message:
         _fail(message)

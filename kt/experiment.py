@@ -31,7 +31,7 @@ from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points,
 from kt.explore import Forgetting, GoalBabbling, gap_fraction, reachable_positions, workspace_cells
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse, OwnInverse
 from kt.robots import RobotPair
-from kt.threads import cpus
+from kt.threads import threads_problem
 from kt.transfer import make_map, map_class, transfer_accuracy
 
 log = logging.getLogger("kt")
@@ -372,10 +372,9 @@ def _warn_if_fine_goal_cells(settings, arm, region) -> None:
 
 def check_threads() -> None:
     """A ConfigError (kt-run's one sentence) if ``KT_THREADS`` cannot be used."""
-    try:
-        cpus()
-    except ValueError as error:
-        raise ConfigError(str(error)) from None
+    problem = threads_problem()
+    if problem:
+        raise ConfigError(problem)
 
 
 def run(settings: Settings, progress=None) -> list[dict]:

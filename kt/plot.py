@@ -151,9 +151,14 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     stats = _with_transfer_steps(plain, report.before_transfer_stats(frame, experiment, robot))
     counts = [int(table.at[label, "seeds"]) for label in labels]
     fewest = plain.groupby("label")["n"].min()  # a curve's later points over fewer seeds (shorter runs)
-    names = [label if n == max(counts) and fewest.get(label, n) >= n
-             else f"{label} (n={n})" if fewest.get(label, n) >= n
-             else f"{label} (n={int(fewest[label])}–{n})" for label, n in zip(labels, counts)]
+
+    def name(label, n):
+        low = int(fewest.get(label, n))
+        if low < n:
+            return f"{label} (n={low}–{n})"
+        return label if n == max(counts) else f"{label} (n={n})"
+
+    names = [name(label, n) for label, n in zip(labels, counts)]
     # Many curves, or long names (variants: 'lpa@180 explorer.k=5'), get the legend beside the axes.
     longest = max(map(len, names), default=0)
     many = len(labels) > 7 or longest > 24

@@ -33,6 +33,16 @@ def cpus() -> int:
     return max(1, min(count, MAX_THREADS))
 
 
+def threads_problem() -> str | None:
+    """The sentence a ``KT_THREADS`` that cannot be used gets, None if it can (checked before a
+    run: only evaluations of thousands of test points read it)."""
+    try:
+        cpus()
+    except ValueError as error:
+        return str(error)
+    return None
+
+
 def split_rows(work, n: int, threads: int | None = None, minimum: int = MIN_ROWS) -> None:
     """``work(start, stop)`` for contiguous ranges covering ``0..n-1``, one per thread (the
     calling thread takes the first). ``work`` must write only its own rows. An error in any
