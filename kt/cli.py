@@ -866,6 +866,14 @@ _NO_SINGLE_JOB = ("-m", "--multirun", "-h", "--help", "--hydra-help", "-c", "--c
                   "-sc", "--shell-completion")
 
 
+_NO_JOB = tuple(a for a in _NO_SINGLE_JOB if a not in ("-m", "--multirun"))  # help, the config
+
+
+def _check_threads(args: list[str]) -> str | None:
+    """A bad ``KT_THREADS`` (kt.threads), unless no job runs (``--help``, ``--cfg job``)."""
+    return None if any(a in _NO_JOB for a in args) else threads_problem()
+
+
 def _check_single_preset(args: list[str]) -> str | None:
     """One sentence if a preset is named without -m and without a condition: its sweep would not
     run, and the one job of the groups as composed would be tagged with the preset's name (and
@@ -945,7 +953,7 @@ def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
     message = (_check_config_files(args) or _check_overrides(args) or _check_launcher(args)
-               or _check_jobs(args) or threads_problem() or _check_output_dir(args)
+               or _check_jobs(args) or _check_threads(args) or _check_output_dir(args)
                or _check_single_preset(args))
     if message:
         _fail(message)

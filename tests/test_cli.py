@@ -576,6 +576,11 @@ def test_a_thread_count_that_cannot_be_used_fails_in_one_line_before_the_run(kt_
     assert not (tmp_path / "run").exists()
 
 
+def test_help_runs_whatever_the_thread_count(kt_run, tmp_path):
+    result = kt_run(tmp_path, "--help", env={"KT_THREADS": "0"})
+    assert result.returncode == 0 and "kt-run" in result.stdout, result.stdout + result.stderr
+
+
 def test_run_in_python_refuses_a_thread_count_that_cannot_be_used(monkeypatch):
     from kt.config import ConfigError, Settings
     from kt.experiment import run
