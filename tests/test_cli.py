@@ -293,24 +293,21 @@ def test_in_process_after_another_seed_equals_kt_run_alone(good_runs, compose, t
     assert json.loads((tmp_path / "zero" / META_NAME).read_text())["config_hash"] == recorded
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
-def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path, monkeypatch):
-    """Two kt-runs started in the same second share a run folder. Run A has passed its check that
-    no one wrote results meanwhile; run B, a whole job of another seed, finishes in the folder
-    before A writes. B must wait for A's writes and then be refused: unlocked, both exited 0 and
-    one run's results were lost (or the CSV of one beside the record of the other)."""
+def _race_into(folder, run_a, run_b, monkeypatch):
+    """Run A's job; once A is inside its critical section (checked, about to write), run B's
+    whole job into the same folder and let B reach the folder lock before A writes. Returns what
+    B's run_job returned or raised."""
     import contextlib
     import threading
 
     import kt.cli
-    from kt.results import read_results
 
-    folder, real_save, real_lock, outcome = tmp_path / "run", kt.cli._save_record, kt.cli._folder_lock, {}
+    real_save, real_lock, outcome = kt.cli._save_record, kt.cli._folder_lock, {}
     b_at_lock = threading.Event()
 
-    def run_b():
+    def b():
         try:
-            outcome["b"] = kt.cli.run_job(compose(*SMALL, "seed=1"), folder)
+            outcome["b"] = run_b()
         except BaseException as error:  # refused: OutputExists, or SystemExit outside a sweep
             outcome["b"] = error
 
@@ -322,8 +319,8 @@ def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path
             yield
 
     def save_then_race(cfg, output_dir):
-        if "thread" not in outcome:  # A, inside its critical section: B runs a whole job now
-            outcome["thread"] = threading.Thread(target=run_b)
+        if "thread" not in outcome and output_dir == folder:  # A: B runs a whole job now
+            outcome["thread"] = threading.Thread(target=b)
             outcome["thread"].start()
             assert b_at_lock.wait(timeout=120)
             outcome["thread"].join(timeout=1)  # unlocked, B's writes take milliseconds
@@ -331,11 +328,43 @@ def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path
 
     monkeypatch.setattr(kt.cli, "_save_record", save_then_race)
     monkeypatch.setattr(kt.cli, "_folder_lock", spied_lock)
-    assert kt.cli.run_job(compose(*SMALL, "seed=0"), folder) is not None
+    assert run_a() is not None
     outcome["thread"].join()
-    assert isinstance(outcome["b"], (kt.cli.OutputExists, SystemExit)), outcome["b"]
+    return outcome["b"]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_two_runs_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path, monkeypatch):
+    """Two kt-runs started in the same second share a run folder. Run A has passed its check that
+    no one wrote results meanwhile; run B, a whole job of another seed, finishes in the folder
+    before A writes. B must wait for A's writes and then be refused: unlocked, both exited 0 and
+    one run's results were lost (or the CSV of one beside the record of the other)."""
+    import kt.cli
+    from kt.results import read_results
+
+    folder = tmp_path / "run"
+    b = _race_into(folder, lambda: kt.cli.run_job(compose(*SMALL, "seed=0"), folder),
+                   lambda: kt.cli.run_job(compose(*SMALL, "seed=1"), folder), monkeypatch)
+    assert isinstance(b, (kt.cli.OutputExists, SystemExit)), b
     assert set(read_results(folder / RESULTS_NAME)["seed"]) == {0}
     assert json.loads((folder / META_NAME).read_text())["seed"] == 0
+
+
+def test_a_twin_copy_and_a_run_finishing_at_once_in_one_folder_lose_nothing(compose, tmp_path, monkeypatch):
+    """The same race where A copies a finished twin's rows (a sweep's identical scratch job)."""
+    import kt.cli
+    from kt.results import read_results
+
+    monkeypatch.setattr(kt.cli, "_in_sweep", lambda: True)
+    scratch = ("transfer=none", "schedule.duration=60", "schedule.eval_every=30")
+    assert kt.cli.run_job(compose(*scratch, "schedule.transfer_at=30"), tmp_path / "twin") is not None
+    folder = tmp_path / "copy"
+    b = _race_into(folder, lambda: kt.cli.run_job(compose(*scratch, "schedule.transfer_at=45"), folder),
+                   lambda: kt.cli.run_job(compose(*scratch, "schedule.transfer_at=45", "seed=1"), folder),
+                   monkeypatch)
+    assert isinstance(b, kt.cli.OutputExists), b
+    assert json.loads((folder / META_NAME).read_text())["copied_from"] == "twin"
+    assert set(read_results(folder / RESULTS_NAME)["seed"]) == {0}
 
 
 def test_a_threshold_that_keeps_nothing_completes(reruns):
