@@ -265,26 +265,36 @@ def _save_record(cfg: DictConfig, output_dir: Path) -> None:
         atomic_write_text(record / name, OmegaConf.to_yaml(node))
 
 
+def _config_file(group: str, name: str | None) -> Path | None:
+    """The file ``group=name`` composes from: the first in Hydra's search path holding it (a
+    ``--config-dir`` before kt's packaged configs); None if none does."""
+    from importlib.resources import files
+
+    if not HydraConfig.initialized() or not name:
+        return None
+    for source in HydraConfig.get().runtime.config_sources:
+        if source.schema == "file":
+            path = Path(source.path) / group / f"{name}.yaml"
+        elif source.schema == "pkg" and source.path == "kt.conf":
+            path = Path(str(files("kt.conf") / group / f"{name}.yaml"))
+        else:
+            continue
+        if path.is_file():
+            return path
+    return None
+
+
 def _chosen_robot_file_problem() -> str | None:
     """One sentence if the robot file ``robot=NAME`` chose (packaged or in a ``--config-dir``)
     lacks a source: or target: section: it composed with the schema's default arms."""
-    from importlib.resources import files
-
     if not HydraConfig.initialized():
         return None
-    runtime = HydraConfig.get().runtime
-    choice = runtime.choices.get("robot")
-    for source in runtime.config_sources if choice else ():
-        if source.schema == "file":
-            path = Path(source.path) / "robot" / f"{choice}.yaml"
-        elif source.schema == "pkg" and source.path == "kt.conf":
-            path = Path(str(files("kt.conf") / "robot" / f"{choice}.yaml"))
-        else:
-            continue
-        if path.is_file():  # the first in the search path is the one Hydra composed
-            problem = _robot_file_problem(str(path), path.stat().st_mtime_ns)
-            return f"robot={choice} is not allowed: {problem}" if problem else None
-    return None
+    choice = HydraConfig.get().runtime.choices.get("robot")
+    path = _config_file("robot", choice)
+    if path is None:
+        return None
+    problem = _robot_file_problem(str(path), path.stat().st_mtime_ns)
+    return f"robot={choice} is not allowed: {problem}" if problem else None
 
 
 @functools.lru_cache(maxsize=64)
@@ -306,20 +316,19 @@ def _warn_of_another_robots_schedule(settings) -> None:
     chosen (``schedule=``, or a preset), unless the command line set every key in which the two
     schedules differ. ``robot=three_link schedule.duration=120`` still transfers at the two-link
     schedule's 180 s: the warning names the keys that came from it."""
-    from importlib import resources
-
     from omegaconf import OmegaConf
-
-    from kt.robots import config_options
 
     if not HydraConfig.initialized():
         return
     runtime, overrides = HydraConfig.get().runtime, HydraConfig.get().overrides.task
     robot, schedule = runtime.choices.get("robot"), runtime.choices.get("schedule")
-    if robot == schedule or robot not in config_options("schedule") or runtime.choices.get("experiment") is not None \
+    if robot == schedule or runtime.choices.get("experiment") is not None \
             or any(o.lstrip("+~").startswith("schedule=") for o in overrides):
         return
-    own = OmegaConf.load(str(resources.files("kt.conf") / "schedule" / f"{robot}.yaml"))
+    own_file = _config_file("schedule", robot)  # packaged, or in a --config-dir
+    if own_file is None:
+        return
+    own = OmegaConf.load(str(own_file))
     given = {o.lstrip("+~").split("=")[0][len("schedule."):] for o in overrides
              if o.lstrip("+~").startswith("schedule.")}
     keys = ("duration", "eval_every") + (("transfer_at",) if settings.transfer.method != "none" else ())

@@ -758,10 +758,19 @@ def test_a_robot_without_its_own_schedule_is_warned_of(tmp_path):
         ("own", ("robot=three_link", "schedule=three_link", *SMALL)),
         ("keys", ("robot=three_link", *SMALL)),  # every schedule key set by hand: a choice too
         ("scratch", ("robot=three_link", "transfer=none", "schedule.duration=60", "schedule.eval_every=30")),
-        ("some", ("robot=three_link", "++schedule.duration=240", "schedule.eval_every=120")))]
+        ("some", ("robot=three_link", "++schedule.duration=240", "schedule.eval_every=120")),
+        ("mine", ("--config-dir", str(tmp_path / "conf"), "robot=myarm", "transfer=none")))]
+    for group, text in (("robot", (Path(__file__).parents[1] / "conf" / "robot" / "two_link.yaml")
+                         .read_text().replace("name: two_link", "name: myarm")),
+                        ("schedule", "duration: 300.0\neval_every: 60.0\ntransfer_at: 120.0\n")):
+        (tmp_path / "conf" / group).mkdir(parents=True)
+        (tmp_path / "conf" / group / "myarm.yaml").write_text(text)
     for cwd, _ in cases:
         cwd.mkdir()
-    alone, *chosen, some = run_driver(cases)
+    alone, *chosen, some, mine = run_driver(cases)
+    # An arm and a schedule of one's own in a --config-dir: the schedule of its name is looked up there.
+    assert mine.returncode == 0 and ("robot=myarm runs schedule=two_link (the default); its own is "
+                                     "schedule=myarm") in mine.stdout + mine.stderr
     warning = ("robot=three_link runs schedule=two_link (the default); its own is schedule=three_link "
                "(name schedule=two_link to keep this one without this warning)")
     assert alone.returncode == 0 and some.returncode == 0 and all(r.returncode == 0 for r in chosen)
