@@ -1088,23 +1088,22 @@ def experiment_table(frame, experiment, robot) -> str:
     # Transfer accuracy counts mapped points within the reaching tolerance (evaluation.tolerance).
     header += [c.replace("_", " ") + (f" (≤ {tolerance_text(frame, experiment, robot)})"
                                       if c == "transfer_accuracy" else "") for c in extra]
+    def cell(found, seeds):  # a cell over fewer seeds than the label's (runs of other lengths) says so
+        text = _fmt_stat(*found[:2])
+        return text if found[2] >= seeds else f"{text} ({found[2]} of {seeds} seeds)"
+
     rows = []
     for label in table.index:
         seeds = int(table.at[label, "seeds"])
         row = [label, seeds]
-
-        def cell(found):  # a cell over fewer seeds than the label's (runs of other lengths) says so
-            text = _fmt_stat(*found[:2])
-            return text if found[2] >= seeds else f"{text} ({found[2]} of {seeds} seeds)"
-
         for t in times + [total]:
             found = rate_at(frame, experiment, label, t, robot)
-            row.append("—" if found is None else cell(found))
+            row.append("—" if found is None else cell(found, seeds))
         if row[-1] == "—":  # a shorter run: its own final, with its time
             end = float(_select(frame, experiment, robot, label)["time"].max())
             found = rate_at(frame, experiment, label, end, robot)
             if found is not None:
-                row[-1] = f"{cell(found)}, at {end:g} s"
+                row[-1] = f"{cell(found, seeds)}, at {end:g} s"
         if stepped:
             mine = step[(frame["label"] == label) & step.notna()]
             row.append("—" if mine.empty else
