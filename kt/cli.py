@@ -310,14 +310,20 @@ def _robot_file_problem(path: str, _mtime_ns: int) -> str | None:
     return missing_section(OmegaConf.to_container(OmegaConf.create(text)) or {}, path)
 
 
+@functools.lru_cache(maxsize=64)
+def _schedule_file(path: str, _mtime_ns: int) -> dict:
+    """One schedule file's keys, read once per version (OmegaConf.load: a few ms per job)."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.load(path)) or {}
+
+
 def _warn_of_another_robots_schedule(settings) -> None:
     """``robot=three_link`` alone runs the default schedule, the two-link robots' (1000 s,
     transfer at 180 s): warn when the chosen robot has a schedule of its own name that was not
     chosen (``schedule=``, or a preset), unless the command line set every key in which the two
     schedules differ. ``robot=three_link schedule.duration=120`` still transfers at the two-link
     schedule's 180 s: the warning names the keys that came from it."""
-    from omegaconf import OmegaConf
-
     if not HydraConfig.initialized():
         return
     runtime, overrides = HydraConfig.get().runtime, HydraConfig.get().overrides.task
@@ -328,7 +334,7 @@ def _warn_of_another_robots_schedule(settings) -> None:
     own_file = _config_file("schedule", robot)  # packaged, or in a --config-dir
     if own_file is None:
         return
-    own = OmegaConf.load(str(own_file))
+    own = _schedule_file(str(own_file), own_file.stat().st_mtime_ns)
     given = {o.lstrip("+~").split("=")[0][len("schedule."):] for o in overrides
              if o.lstrip("+~").startswith("schedule.")}
     keys = ("duration", "eval_every") + (("transfer_at",) if settings.transfer.method != "none" else ())
