@@ -509,6 +509,8 @@ def main(argv=None) -> int:
         return 2
     try:  # before drawing: an unwritable --out is one sentence, not one error per figure
         (out / "figures").mkdir(parents=True, exist_ok=True)
+        for folder in (out, out / "figures"):  # existing but read-only: mkdir says nothing
+            tempfile.TemporaryFile(dir=folder).close()
     except OSError as error:
         _say(f"error: cannot write into --out {out}: {error.strerror or error}; give a folder "
              "this user can create or write into")

@@ -236,6 +236,16 @@ def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
     assert "240 s" in table and row.split(" | ")[3].count("seeds") == 0, row  # 240 s: all three
     figure = plot.custom_figure(report.prepare(load_all([runs / "d300", runs / "d600"]))[0], "custom", "two_link")
     assert [t.get_text() for t in figure.axes[0].get_legend().get_texts()] == ["scratch (n=2–3)"]
+    # A label shorter than the table (its own final, "at 300 s"), one seed shorter still: its
+    # own final is over two of its three seeds, and says so too.
+    k5 = {**scratch, "explorer.k": 5}
+    for seed, times in ((0, short), (1, short), (2, short[:4])):
+        write_results(runs / "k5short" / str(seed), rows_for("custom", "scratch", seed, scratch_rate, times=times),
+                      meta={"settings": {**k5, "schedule.duration": times[-1]}})
+    table = report.experiment_table(report.prepare(load_all([runs / "d600", runs / "k5short"]))[0],
+                                    "custom", "two_link")
+    row = next(line for line in table.splitlines() if line.startswith("| scratch explorer.k=5 |"))
+    assert row.split(" | ")[1] == "3" and row.rstrip(" |").endswith("(2 of 3 seeds), at 300 s"), row
     # A run whose last row is no evaluation time of the longer runs (270 s against every 60 s) is
     # no first part of them: merged, its last point would be its seed's alone.
     odd = (*short[:-1], 270.0)
@@ -492,6 +502,10 @@ def test_an_out_folder_that_cannot_be_made_is_one_sentence(fig3_runs, capsys):
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines == ["kt-plot: error: cannot write into --out /proc/kt-plot-test: No such file or "
                      "directory; give a folder this user can create or write into"], lines
+    # An --out that exists but whose figures/ cannot be made (or written) is one sentence too.
+    assert plot.main([str(fig3_runs), "--out", "/proc"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("kt-plot: error: cannot write into --out /proc:"), lines
 
 
 def test_report_without_any_known_experiment(tmp_path):
