@@ -39,6 +39,7 @@ ACCURACY_AIM = 0.95  # the project's aim for LPA transfer accuracy at 0.01 m
 ACCURACY_TOLERANCE = 0.025  # "about 92.75 %": within 2.5 percentage points
 REUSE_TOLERANCE = 0.05  # reuse fractions match the paper within 5 percentage points
 LIFT_TARGET = 0.15  # issue target: LPA at 180 s lifts the rate at 180 s by >= 0.15
+TIE_SE = 2  # claim l: a threshold within 2 paired s.e. of the best is tied with it
 SLIGHT = 0.5  # claim e': the paper's "only a slight boost" of PA read as at most half LPA's lift
 KEEP_ORACLE_LIFT = 0.8  # negative-transfer criterion 1: keep >= 80 % of the oracle's lift
 MAX_DIP = 0.01  # negative-transfer criterion 2: never more than 0.01 below scratch
@@ -848,18 +849,30 @@ def reuse_rows(frame) -> list[tuple]:
     return rows
 
 
+def _tied(p: Paired) -> bool:
+    """A paired difference not resolved from zero: within ``TIE_SE`` standard errors."""
+    return abs(p.mean) <= TIE_SE * p.se_or_zero
+
+
 def _claim_best_threshold(frame):
     _need(frame, "fig5")
-    best = {t: _best_threshold(frame, "fig5", t) for _, t in fraction_times(frame, "fig5")}
-    paper = threshold_labels(frame, "fig5").get(0.005)
+    labels = threshold_labels(frame, "fig5")
+    paper = labels.get(0.005)
+    checked = []  # (time, best, thresholds tied with it, the paper's 0.005 m against it)
+    for _, t in fraction_times(frame, "fig5"):
+        best = _best_threshold(frame, "fig5", t)
+        against = {thr: _paired(frame, "fig5", lab, t, best[1]) for thr, lab in labels.items()
+                   if not np.isclose(thr, best[0]) and rate_at(frame, "fig5", lab, t) is not None}
+        tied = [thr for thr, p in against.items() if _tied(p)]
+        checked.append((t, best, tied, None if paper is None else against.get(0.005)))
 
-    def said(t, b):  # how far the paper's 0.005 m is from the best, paired by seed
-        if paper is None or np.isclose(b[0], 0.005):
-            return f"{b[0]:g} m ({b[2]:.3f})"
-        return f"{b[0]:g} m ({b[2]:.3f}; 0.005 m {_fmt_paired(_paired(frame, 'fig5', paper, t, b[1]))})"
+    def said(t, b, tied, p):  # the paper's 0.005 m, paired by seed against the best
+        text = f"{b[0]:g} m ({b[2]:.3f}" + "".join(f"; tied with {thr:g} m" for thr in tied)
+        return text + (")" if p is None else f"; 0.005 m {_fmt_paired(p)})")
 
-    text = "; ".join(f"at {t:g} s: {said(t, b)}" for t, b in best.items())
-    return text, all(np.isclose(b[0], 0.005) for b in best.values())
+    text = "; ".join(f"at {c[0]:g} s: {said(*c)}" for c in checked)
+    return text, all(np.isclose(b[0], 0.005) or any(np.isclose(thr, 0.005) for thr in tied)
+                     for _, b, tied, _ in checked)
 
 
 def _claim_early_benefit(frame):
@@ -877,16 +890,58 @@ def _claim_early_benefit(frame):
     return text, lifts[0.2][1].mean > lifts[1.0][1].mean
 
 
-def _claim_large_thresholds(frame):
+def _small_and_large(frame) -> tuple[dict, dict]:
+    """Fig. 5a's two groups: ``{threshold: label}`` for 0.005 and 0.01 m, and for 0.02 and 0.05 m."""
     _need(frame, "fig5")
     labels = threshold_labels(frame, "fig5")
-    best = _need_label(labels, 0.005, "fig5")
+    small = {t: labels[t] for t in (0.005, 0.01) if t in labels}
     large = {t: labels[t] for t in (0.02, 0.05) if t in labels}
-    if not large:
-        raise _Missing("fig5 has neither thr=0.02 nor thr=0.05")
-    finals = {t: _final(frame, "fig5", lab, reference=best) for t, lab in large.items()}
-    text = _each(finals, lambda p: f"{_fmt_paired(p)} vs 0.005 m", prefix="thr=", unit="m")
-    return text, all(p.mean < 0 for p in finals.values())
+    if not small or not large:
+        raise _Missing("fig5 lacks thr=0.005 and 0.01, or thr=0.02 and 0.05")
+    return small, large
+
+
+def _group_differences(frame, when) -> dict:
+    """``{(large, small): paired large - small}`` at ``when(label)``, every pair of the groups."""
+    small, large = _small_and_large(frame)
+    return {(a, b): _paired(frame, "fig5", large[a], when(large[a]), small[b])
+            for a in large for b in small}
+
+
+def _fmt_groups(found: dict) -> str:
+    return "; ".join(f"{a:g} − {b:g} m: {_fmt_paired(p)}" for (a, b), p in found.items())
+
+
+def _claim_large_lift_less(frame):
+    def first_after(label):
+        at = transfer_time(frame, "fig5", label)
+        when = None if at is None else time_at_or_after(_select(frame, "fig5", label=label)["time"].unique(), at)
+        if when is None:
+            raise _Missing(f"fig5: {label} has no evaluation at or after its transfer")
+        return when
+
+    found = _group_differences(frame, first_after)
+    return "lift, " + _fmt_groups(found), all(p.mean < 0 for p in found.values())
+
+
+def _claim_large_thresholds(frame):
+    total = duration(frame, "fig5")
+    found = _group_differences(frame, lambda label: total)
+    return "final, " + _fmt_groups(found), all(p.mean < 0 for p in found.values())
+
+
+def _claim_tiny_threshold(frame):
+    _need(frame, "fig5")
+    labels = threshold_labels(frame, "fig5")
+    tiny = _need_label(labels, 0.001, "fig5")
+    others = {t: lab for t, lab in labels.items() if t > 0.001}
+    if not others:
+        raise _Missing("fig5 has no threshold above 0.001 m")
+    lift = _lift(frame, "fig5", tiny)
+    against = {t: _paired(frame, "fig5", tiny, lift.time, lab) for t, lab in others.items()}
+    text = f"lift {_fmt_paired(lift)}; " + "; ".join(
+        f"vs {t:g} m: {_fmt_paired(p)}" for t, p in against.items())
+    return text, lift.mean > 0 and all(p.mean < 0 for p in against.values())
 
 
 # (key, claim, what the paper says, function(frame) -> (measured text, ok))
@@ -923,12 +978,16 @@ THREE_LINK_CLAIMS = (
 FIG5_CLAIMS = (
     ("k", f"reuse fraction per threshold matches the paper (± {REUSE_TOLERANCE * 100:g} points)",
      "32.1 / 82.6 / 92.75 / 98.25 / 99.79 %", _claim_reuse),
-    ("l", "0.005 m is the best threshold at every fraction of time",
+    ("l", "0.005 m is the best threshold, or tied with the best (within 2 paired s.e.), at every fraction of time",
      "best at the threshold of 0.005 in all evaluations (Fig. 5b)", _claim_best_threshold),
     ("m", "benefit largest early: lift (best threshold − scratch) at 20 % > at 100 %",
      "benefit maximum in the early stages", _claim_early_benefit),
-    ("n", "0.02 and 0.05 m end below 0.005 m (paired final difference < 0)",
+    ("n", "0.02 and 0.05 m end below 0.005 and 0.01 m (paired final difference < 0, each pair)",
      "asymptotic performance suffers from negative transfer", _claim_large_thresholds),
+    ("n'", "0.02 and 0.05 m lift less than 0.005 and 0.01 m at the transfer (paired, each pair)",
+     "\"a slightly worse performance boost than 0.005 and 0.01\" (Fig. 5a)", _claim_large_lift_less),
+    ("o", "0.001 m lifts (> 0), less than every larger threshold (paired)",
+     "\"only a small improvement\" at 0.001 (Fig. 5a)", _claim_tiny_threshold),
 )
 
 # The same Fig. 4 claims on the fig4_uniform preset: source experience uniform over the source's

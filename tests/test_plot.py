@@ -139,7 +139,7 @@ def test_claims_reproduced_on_paper_like_data(fig3_runs):
     assert "T=60 s: -0.020 ± 0.010 s.e. (n=10)" in checked["d"].measured
     assert "97.0 ± 0.0 % (n=10)" in checked["g"].measured
     # the three-link and Fig. 5 claims have no data: not measured, never an exception
-    for key in ("h", "i", "j", "j'", "k", "l", "m", "n"):
+    for key in ("h", "i", "j", "j'", "k", "l", "m", "n", "n'", "o"):
         assert checked[key].verdict == report.MISSING
 
 
@@ -332,7 +332,7 @@ def test_fig4_and_fig5_claims(tmp_path):
     frame, _ = report.prepare(load_all([tmp_path]))
     assert report.threshold_labels(frame, "fig5")[0.005] == "lpa@900 thr=0.005"
     checked = claims(load_all([tmp_path]))
-    for key in ("h", "i", "j", "k", "l", "m", "n"):
+    for key in ("h", "i", "j", "k", "l", "m", "n", "n'", "o"):
         assert checked[key].verdict == report.REPRODUCED, (key, checked[key])
     assert checked["j'"].verdict == report.NOT_REPRODUCED  # 93 % is below the 95 % aim
     crossing = 900 + 0.2 / 0.25 * 4100  # lift 0.2 -> -0.05 crosses zero here
@@ -341,6 +341,15 @@ def test_fig4_and_fig5_claims(tmp_path):
     assert checked["a"].verdict == report.MISSING
     text = report.build_report(load_all([tmp_path]))
     assert "| 0.005 | 82.60 % | 82.60 ± 0.00 % (n=4) | yes |" in text
+    # The paper puts 0.02 and 0.05 m below "0.005 and 0.01": a 0.01 m that lifts and ends below
+    # them (and below 0.001 m's lift) fails claims n, n' and o, which read 0.005 m alone before.
+    write_condition(tmp_path, "fig5", "lpa@900 thr=0.01", lpa3(0.04, -0.02), transfer="lpa",
+                    transfer_at=900.0, threshold=0.01, accuracy=1.0, reuse=report.PAPER_REUSE[0.01],
+                    **common)
+    checked = claims(load_all([tmp_path]))
+    for key in ("n", "n'", "o"):
+        assert checked[key].verdict == report.NOT_REPRODUCED, (key, checked[key])
+    assert "0.02 − 0.01 m: +0.010 ± 0.000 s.e. (n=4)" in checked["n"].measured, checked["n"]
 
 
 def test_negative_transfer_criteria(tmp_path):
@@ -1031,6 +1040,33 @@ def test_the_best_threshold_claim_says_how_far_0005_m_is_from_the_best(tmp_path)
     checked = claims(load_all([tmp_path]))
     assert checked["l"].verdict == report.NOT_REPRODUCED
     assert "at 960 s: 0.01 m (0.454; 0.005 m -0.050 ± 0.000 s.e. (n=4))" in checked["l"].measured, checked["l"]
+
+
+def test_a_threshold_within_two_paired_se_of_the_best_is_tied_with_it(tmp_path):
+    """Claim l named the best by its mean alone: 0.02 m 'best' after 60 % of the time, when it
+    was 0.0003 ± 0.0013 from 0.01 m. A difference within 2 paired s.e. is now a tie, said so."""
+    times = [float(t) for t in range(0, 5000, 60)] + [5000.0]
+    common = dict(robot="three_link", times=times, seeds=range(4), transfer="lpa", transfer_at=900.0,
+                  accuracy=1.0)
+
+    def rate(extra, wobble=0.0):
+        return lambda t, seed: (0.1 + 0.5 * t / 5000.0 + 0.005 * seed
+                                + (extra + wobble * (1 if seed % 2 else -1) if t >= 900 else 0.0))
+
+    write_condition(tmp_path, "fig5", "scratch", rate(0.0), robot="three_link", times=times, seeds=range(4))
+    write_condition(tmp_path, "fig5", "lpa@900 thr=0.005", rate(0.2495, 0.002), threshold=0.005,
+                    reuse=report.PAPER_REUSE[0.005], **common)
+    write_condition(tmp_path, "fig5", "lpa@900 thr=0.01", rate(0.25), threshold=0.01,
+                    reuse=report.PAPER_REUSE[0.01], **common)
+    checked = claims(load_all([tmp_path]))
+    assert "at 960 s: 0.01 m (0.454; tied with 0.005 m; 0.005 m -0.001 ± 0.001 s.e. (n=4))" in \
+        checked["l"].measured, checked["l"]
+    assert checked["l"].verdict == report.REPRODUCED
+    # Further apart than 2 s.e. (0.002 ± 0.001): no tie, and 0.005 m is not the best.
+    write_condition(tmp_path, "fig5", "lpa@900 thr=0.005", rate(0.248, 0.001), threshold=0.005,
+                    reuse=report.PAPER_REUSE[0.005], **common)
+    checked = claims(load_all([tmp_path]))
+    assert "tied" not in checked["l"].measured and checked["l"].verdict == report.NOT_REPRODUCED
 
 
 def test_runs_of_a_model_of_ones_own_are_kept_apart_from_kts_model(tmp_path):
