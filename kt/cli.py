@@ -684,7 +684,7 @@ def _check_config_files(args: list[str]) -> str | None:
     for folder in _config_dirs(args)[0]:
         if not folder.is_dir():  # Hydra: "Additional config directory not found", exit 1
             return f"--config-dir {folder} is not allowed: there is no such folder"
-        shadowed = _shadowed_file(folder)
+        shadowed = _shadowed_file(folder, {path for path, *_ in _chosen_files(folder, args)})
         if shadowed:
             return shadowed
         for path, group, text, content, error in _chosen_files(folder, args):
@@ -716,10 +716,12 @@ def _check_config_files(args: list[str]) -> str | None:
     return None
 
 
-def _shadowed_file(folder: Path) -> str | None:
-    """One sentence for a file of a config folder that has the path of one of kt's packaged
-    configs (``robot/two_link.yaml``, ``config.yaml``) and other contents: Hydra reads kt's in its
-    place, so an edited copy of a packaged file was never used, without a word (a probe)."""
+def _shadowed_file(folder: Path, chosen: set[Path]) -> str | None:
+    """One sentence for a file of a config folder that this command chooses (``chosen``) and that
+    has the path of one of kt's packaged configs (``robot/two_link.yaml``, ``config.yaml``) and
+    other contents: Hydra reads kt's in its place, so an edited copy of a packaged file was never
+    used, without a word (a probe). One the command does not choose is left to a command that does
+    (it masked the real mistake in the file chosen)."""
     from importlib.resources import files
 
     packaged = files("kt.conf")
@@ -733,7 +735,7 @@ def _shadowed_file(folder: Path) -> str | None:
 
     for parts, source in sorted(walk(packaged)):
         mine = folder.joinpath(*parts)
-        if not mine.is_file():
+        if mine not in chosen or not mine.is_file():
             continue
         try:
             if mine.read_bytes() == source.read_bytes():

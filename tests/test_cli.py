@@ -709,6 +709,25 @@ def test_an_edited_copy_of_a_packaged_config_in_a_config_dir_is_refused_a_plain_
     assert record["settings"]["robot.target.lengths"] == [0.7, 0.4]
 
 
+def test_a_shadowing_file_the_command_does_not_choose_does_not_mask_the_real_mistake(tmp_path):
+    """robot/two_link.yaml of one's own refused robot=typo too, hiding typo.yaml's misspelt key."""
+    from importlib.resources import files
+
+    from kt.cli import _check_config_files
+
+    packaged = (files("kt.conf") / "robot" / "two_link.yaml").read_text()
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "two_link.yaml").write_text(packaged.replace("[0.7, 0.4]", "[0.9, 0.9]"))
+    (tmp_path / "robot" / "typo.yaml").write_text(packaged.replace("name: two_link", "name: typo")
+                                                  .replace("  lengths: [0.7", "  lenghts: [0.7"))
+    given = ["--config-dir", str(tmp_path)]
+    assert "robot.target.lenghts is not a config key" in _check_config_files([*given, "robot=typo"])
+    assert "has the name of kt's packaged robot/two_link.yaml" in _check_config_files(given)
+    assert "has the name of kt's packaged" in _check_config_files([*given, "-m", "robot=three_link,two_link"])
+    (tmp_path / "robot" / "typo.yaml").write_text(packaged.replace("name: two_link", "name: typo"))
+    assert _check_config_files([*given, "robot=typo"]) is None
+
+
 def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
     """--config-dir switched the command-line checks off: a misspelled key ran (recorded in
     overrides.yaml, never read), a wrong type or group option got Hydra's dump. Its folder's
