@@ -620,14 +620,15 @@ _PARAMETER_MAPS = ("explorer.model_params", "transfer.map_params")  # keyword ar
 
 def _plain_parameter_override(override, extra: list[Path], args: list[str]) -> str | None:
     """One sentence for ``explorer.model_params.NAME=VALUE`` (or ``transfer.map_params``) without
-    ``++`` where no config the command reads lists NAME: Hydra refuses to add the key with a
-    multi-line "Key 'NAME' is not in struct" error."""
+    ``++`` where a config the command reads for some option of the group does not list NAME: Hydra
+    refuses to add the key with a multi-line "Key 'NAME' is not in struct" error, and in a sweep
+    over options (``explorer=mine,goal_babbling``) it stops every job, those that list NAME too."""
     from importlib.resources import files
 
     parent, _, name = override.key_or_group.rpartition(".")
     if parent not in _PARAMETER_MAPS or not name or override.input_line.startswith("+"):
         return None
-    field = parent.split(".")[1]  # model_params, map_params
+    group, field = parent.split(".")  # explorer / model_params, transfer / map_params
 
     def lists(node) -> bool:  # a mapping that holds field: {name: ...} at any depth
         if not isinstance(node, dict):
@@ -636,13 +637,17 @@ def _plain_parameter_override(override, extra: list[Path], args: list[str]) -> s
             return True
         return any(lists(value) for key, value in node.items() if key != "conditions")
 
-    for folder in (Path(str(files("kt.conf"))), *extra):  # the files this command reads
-        for _, _, _, content, _ in _chosen_files(folder, args):
-            if lists(content):
-                return None  # a config (an option, a preset) lists it: a plain override may change it
+    chosen = _chosen_options(args)
+    lacking = [option for option in chosen.get(group, [None])
+               if not any(lists(content) for folder in (Path(str(files("kt.conf"))), *extra)
+                          for _, _, _, content, _ in _chosen_files(folder, args, {**chosen, group: [option]}))]
+    if not lacking:
+        return None  # every option's configs (or a preset) list it: a plain override may change it
     line = override.input_line
+    which = (f"{', '.join(f'{group}={o}' for o in lacking)} lists no {field}.{name}"
+             if len(lacking) < len(chosen.get(group, [])) else f"no config this command reads lists {name}")
     return (f"{line} is not allowed: {parent} holds the keyword arguments of a class of one's own, "
-            f"and a plain override changes only one a config lists; add it with ++{line}")
+            f"and a plain override changes only one a config lists ({which}); add it with ++{line}")
 
 
 def _multirun(args: list[str]) -> bool:
@@ -753,11 +758,9 @@ def _shadowed_file(folder: Path, chosen: set[Path]) -> str | None:
     return None
 
 
-def _chosen_files(folder: Path, args: list[str]):
-    """(path, group, text, content, error) of each file in a config folder that this command
-    reads: the group options the command line names (sweeps too) or the packaged defaults choose,
-    a top-level config.yaml, and the files their defaults lists name, which come with group None
-    (included pieces, placed by Hydra)."""
+def _chosen_options(args: list[str]) -> dict[str, list[str]]:
+    """``{group: [option, ...]}`` this command chooses: the packaged defaults, then the command
+    line's ``group=option`` and choice sweeps (``group=a,b``)."""
     import yaml
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from importlib.resources import files
@@ -777,6 +780,17 @@ def _chosen_files(folder: Path, args: list[str]):
                 chosen[override.key_or_group] = [str(v) for v in override.sweep_iterator()]
             elif not override.is_sweep_override() and override.value() is not None:
                 chosen[override.key_or_group] = [str(override.value())]
+    return chosen
+
+
+def _chosen_files(folder: Path, args: list[str], chosen: dict[str, list[str]] | None = None):
+    """(path, group, text, content, error) of each file in a config folder that this command
+    reads: the group options the command line names (sweeps too) or the packaged defaults choose
+    (``chosen``, by default ``_chosen_options(args)``), a top-level config.yaml, and the files
+    their defaults lists name, which come with group None (included pieces, placed by Hydra)."""
+    import yaml
+
+    chosen = _chosen_options(args) if chosen is None else chosen
     todo = [(folder / "config.yaml", None, False)]
     todo += [(folder / g / f"{o}.yaml", g, True) for g, options in chosen.items() for o in options]
     seen = set()

@@ -1014,6 +1014,18 @@ def test_plain_parameter_overrides_pass_where_a_preset_lists_the_key_and_glob_sw
     assert "add it with ++" in cli._check_overrides(["--config-dir", folder, "transfer.map_params.shift=2.0"])
     # A file the command does not read lists nothing for it (a review: any YAML counted)
     assert "add it with ++" in cli._check_overrides(["--config-dir", folder, "transfer.map_params.scale=2.0"])
+    # A sweep over options of which one lists the key: Hydra stopped every job with "not in struct".
+    (tmp_path / "conf" / "transfer").mkdir()
+    (tmp_path / "conf" / "transfer" / "mine.yaml").write_text(
+        "defaults: [pa, _self_]\nmap_class: m.Mine\nmap_params: {ridge: 1.0}\n")
+    swept = ["--config-dir", folder, "-m", "transfer=mine,none", "transfer.map_params.ridge=5"]
+    assert cli._check_overrides(swept) == (
+        "transfer.map_params.ridge=5 is not allowed: transfer.map_params holds the keyword arguments "
+        "of a class of one's own, and a plain override changes only one a config lists (transfer=none "
+        "lists no map_params.ridge); add it with ++transfer.map_params.ridge=5")
+    assert cli._check_overrides(["--config-dir", folder, "transfer=mine", "transfer.map_params.ridge=5"]) is None
+    assert cli._check_overrides(["--config-dir", folder, "-m", "transfer=mine,none",
+                                 "++transfer.map_params.ridge=5"]) is None
     assert cli._check_overrides(["-m", "transfer=glob(*)"]) is None
     assert "it sweeps over no value" in cli._check_overrides(["-m", "transfer=glob(zz*)"])
     assert "explorer.k is no group" in cli._check_overrides(["-m", "explorer.k=glob(*)"])
