@@ -30,6 +30,7 @@ from kt.config import ConfigError, Settings, map_arguments
 from kt.evaluate import Evaluator, evaluation_grid_positions, evaluation_points, reaching_rate
 from kt.explore import Forgetting, GoalBabbling, gap_fraction, reachable_positions, workspace_cells
 from kt.models import TRANSFERRED, MLPInverse, NearestNeighbourInverse, OwnInverse
+from kt.plugins import failure
 from kt.robots import RobotPair
 from kt.threads import threads_problem
 from kt.transfer import make_map, map_class, transfer_accuracy
@@ -180,20 +181,16 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
     elif cfg.map_class is not None:  # a map of one's own: map_params, and what LPA gets if it asks
         params = map_arguments(map_class(cfg.method, cfg.map_class), cfg.map_params, motor_dims=d,
                                random_state=map_seed)
-    try:
-        domain_map, messages = fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class)
-    except Exception as error:
-        if cfg.map_class is None:
-            raise
-        raise ConfigError(f"transfer.map_class={cfg.map_class}: making or fitting the map failed: "
-                          f"{type(error).__name__}: {error}") from None
+    domain_map, messages = _own_map_call(
+        cfg, "making or fitting the map", lambda: fit_domain_map(cfg.method, params, z_source, z_target, cfg.map_class))
     for message in messages:  # regularised or merged clusters, EM not converged: one line each
         log.warning("domain map fit: %s", message)
     q_s = source_data(pair, settings, q_t, rng)
     if cfg.map_class is not None and not callable(getattr(domain_map, "transform", None)):
         raise ConfigError(f"transfer.map_class={cfg.map_class}: fit(z_source, z_target) returned "
                           f"{domain_map!r}, not the fitted map (end fit with 'return self')")
-    z_hat = np.asarray(domain_map.transform(np.hstack([q_s, source.forward(q_s)])), dtype=float)
+    z_hat = np.asarray(_own_map_call(cfg, "transform", lambda: domain_map.transform(
+        np.hstack([q_s, source.forward(q_s)]))), dtype=float)
     if cfg.map_class is not None:
         if z_hat.shape != (len(q_s), d + 2):
             raise ConfigError(f"transfer.map_class={cfg.map_class}: transform returned shape "
@@ -207,6 +204,32 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
     x_hat = z_hat[:, d:]
     errors = np.linalg.norm(target.forward(q_hat) - x_hat, axis=1)
     return MappedSource(domain_map, z_source, q_s, q_hat, x_hat, errors)
+
+
+def _own_map_call(cfg, what: str, call):
+    """``call()``; for a map of one's own (``transfer.map_class``) an exception in it is one
+    sentence naming the class, the call and the user's line, not a traceback."""
+    if cfg.map_class is None:
+        return call()
+    try:
+        return call()
+    except Exception as error:
+        raise ConfigError(f"transfer.map_class={cfg.map_class}: {what} failed: {failure(error)}") from None
+
+
+def log_density(cfg, domain_map, z: np.ndarray) -> np.ndarray:
+    """The map's log density of the rows ``z`` (``transfer.filter=density``): one finite number
+    or -inf per row from a map of one's own (NaN dropped every point, a scalar kept every one)."""
+    values = np.asarray(_own_map_call(cfg, "log_density", lambda: domain_map.log_density(z)), dtype=float)
+    if cfg.map_class is not None:
+        if values.shape != (len(z),):
+            raise ConfigError(f"transfer.map_class={cfg.map_class}: log_density returned shape "
+                              f"{values.shape} for {len(z)} rows; it must return one number per row")
+        if np.isnan(values).any() or np.isposinf(values).any():
+            raise ConfigError(f"transfer.map_class={cfg.map_class}: log_density returned NaN or +inf "
+                              f"in {int((np.isnan(values) | np.isposinf(values)).sum())} of {len(z)} rows "
+                              "(a log density is finite, or -inf where the density is 0)")
+    return values
 
 
 def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings,
@@ -224,8 +247,8 @@ def transfer(pair: RobotPair, model: NearestNeighbourInverse, settings: Settings
     if cfg.filter == "density":
         # No ground truth: keep source points as typical, under the correspondences' own mixture
         # model, as all but the filter_quantile least typical correspondences.
-        floor = np.quantile(domain_map.log_density(z_source), cfg.filter_quantile)
-        keep &= domain_map.log_density(np.hstack([q_s, source.forward(q_s)])) >= floor
+        floor = np.quantile(log_density(cfg, domain_map, z_source), cfg.filter_quantile)
+        keep &= log_density(cfg, domain_map, np.hstack([q_s, source.forward(q_s)])) >= floor
     first = model.n_stored
     model.partial_fit(q_hat[keep], x_hat[keep], group=TRANSFERRED)
     if explorer is not None and explorer.learner is not None:  # a model of one's own learns them

@@ -80,3 +80,18 @@ class PerJoint(ProcrustesAnalysis):
 class FailsToFit(Shift):
     def fit(self, z_source, z_target):
         raise RuntimeError("singular matrix")
+
+
+class FailsToTransform(Shift):
+    def transform(self, z):
+        raise ValueError("no such rows")
+
+
+class DensityNaN(WrappedLPA):
+    def log_density(self, z):
+        return np.full(len(z), np.nan)
+
+
+class DensityScalar(WrappedLPA):
+    def log_density(self, z):
+        return 0.0

@@ -860,9 +860,26 @@ def test_a_fit_that_raises_is_one_sentence_naming_the_class(settings_for):
     from kt.config import ConfigError
 
     with pytest.raises(ConfigError, match=r"^transfer.map_class=maps_of_our_own.FailsToFit: making or "
-                                          r"fitting the map failed: RuntimeError: singular matrix$"):
+                                          r"fitting the map failed: RuntimeError at maps_of_our_own.py:\d+: "
+                                          r"singular matrix$"):
         quiet_run(settings_for(*SMALL, "transfer=pa", "transfer.method=mine",
                                "transfer.map_class=maps_of_our_own.FailsToFit"))
+    # transform and log_density too: they printed a traceback.
+    with pytest.raises(ConfigError, match=r"^transfer.map_class=maps_of_our_own.FailsToTransform: transform "
+                                          r"failed: ValueError at maps_of_our_own.py:\d+: no such rows$"):
+        quiet_run(settings_for(*SMALL, "transfer=pa", "transfer.method=mine",
+                               "transfer.map_class=maps_of_our_own.FailsToTransform"))
+
+
+@pytest.mark.parametrize("name, problem", [("DensityNaN", r"log_density returned NaN or \+inf in \d+ of \d+ rows"),
+                                           ("DensityScalar", r"log_density returned shape \(\) for \d+ rows")])
+def test_a_log_density_of_the_wrong_shape_or_nan_is_one_sentence(settings_for, name, problem):
+    """NaN dropped every transferred point and a scalar kept every one, both without a word."""
+    from kt.config import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"^transfer.map_class=maps_of_our_own.{name}: {problem}"):
+        quiet_run(settings_for(*SMALL, "transfer.method=mylpa", "transfer.filter=density",
+                               f"transfer.map_class=maps_of_our_own.{name}"))
 
 
 def test_a_scratch_job_of_a_map_parameter_sweep_runs(settings_for):
