@@ -65,7 +65,8 @@ N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH, N_BLOCKS, FREE = 0, 1, 2, 3, 4, 5
 DIM, LEFT, RIGHT, HEAD, COUNT, TAIL, FLAGS = 0, 1, 2, 3, 4, 5, 6
 SAME, UNSORTED = 1, 2
 NEXT = LEAF_SIZE  # column of ``bid`` that links blocks
-_SCRAMBLE = 2654435761  # a prime: i -> i * p mod n is a permutation for every n < p
+# splitmix64 (Steele, Lea and Flood 2014), seeding a fixed shuffle of a rebuild's points.
+_GOLDEN, _MIX1, _MIX2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
 _ROUNDING = 1e-12  # oriented-box gaps shrink by this much per unit of coordinate (see _slack)
 
 
@@ -444,16 +445,59 @@ def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes):
 
 
 @njit(cache=True)
+def _shuffled(n):
+    """A fixed pseudo-random permutation of ``0..n-1`` (Fisher-Yates over splitmix64). Not
+    ``j * p mod n``: for the n with ``p mod n`` near 0 or n (4196, 7901, ...) that is the identity
+    or the reversal, and a rebuild of sorted input built a tree n / 16 levels deep."""
+    order = np.arange(n)
+    state = _GOLDEN
+    for i in range(n - 1, 0, -1):
+        state += _GOLDEN
+        z = (state ^ (state >> np.uint64(30))) * _MIX1
+        z = (z ^ (z >> np.uint64(27))) * _MIX2
+        z ^= z >> np.uint64(31)
+        j = np.int64(z % np.uint64(i + 1))
+        order[i], order[j] = order[j], order[i]
+    return order
+
+
+@njit(cache=True)
 def _rebuild(coords, bxy, bid, nodes, split, state, axes):
-    """Re-insert every point in a scrambled order; restores O(log n) depth after sorted input."""
+    """Re-insert every point in a shuffled order; restores O(log n) depth after sorted input."""
     n = state[N_POINTS]
     _new_leaf(nodes, split, 0, coords.shape[1])
     state[N_NODES] = 1
     state[MAX_DEPTH] = 0
     state[N_BLOCKS] = 0
     state[FREE] = -1
-    for j in range(n):
-        _descend_and_add(coords, bxy, bid, nodes, split, state, (j * _SCRAMBLE) % n, axes)
+    for j in _shuffled(n):
+        _descend_and_add(coords, bxy, bid, nodes, split, state, j, axes)
+    for node in range(state[N_NODES]):  # a leaf of identical points: back in index order, so a
+        if nodes[node, LEFT] == -1 and nodes[node, FLAGS] == SAME | UNSORTED:  # query reads k of it
+            _sort_leaf_ids(bid, nodes, node)
+    if state[MAX_DEPTH] > STACK_SIZE // 2 - 4:  # the queries' stacks hold STACK_SIZE levels
+        raise RuntimeError("k-d tree: a rebuild left the tree deeper than its search stack")
+
+
+@njit(cache=True)
+def _sort_leaf_ids(bid, nodes, node):
+    """Sort the point indices of a leaf of identical points (their coordinates are all alike)."""
+    count = nodes[node, COUNT]
+    ids = np.empty(count, dtype=np.int32)
+    block, seen = nodes[node, HEAD], 0
+    while block != -1:
+        for j in range(min(count - seen, LEAF_SIZE)):
+            ids[seen + j] = bid[block, j]
+        seen += min(count - seen, LEAF_SIZE)
+        block = bid[block, NEXT]
+    ids.sort()
+    block, seen = nodes[node, HEAD], 0
+    while block != -1:
+        for j in range(min(count - seen, LEAF_SIZE)):
+            bid[block, j] = ids[seen + j]
+        seen += min(count - seen, LEAF_SIZE)
+        block = bid[block, NEXT]
+    nodes[node, FLAGS] = SAME
 
 
 @njit(cache=True)

@@ -187,6 +187,11 @@ def assert_tree_invariants(model):
                     block = bid[block, kdtree.NEXT]
             assert count == 0 or block == nodes[node, kdtree.TAIL]
             below = np.array(found, dtype=int)
+            flags = nodes[node, kdtree.FLAGS]
+            if flags & kdtree.SAME:
+                assert np.all(coords[below] == coords[below[:1]]), "SAME on a leaf of distinct points"
+            if not flags & kdtree.UNSORTED:
+                assert np.all(np.diff(below) > 0), "a leaf out of index order without UNSORTED"
         else:
             below = np.concatenate([points_below(nodes[node, kdtree.LEFT]),
                                     points_below(nodes[node, kdtree.RIGHT])])

@@ -55,6 +55,43 @@ def test_knn_on_sorted_line_input_that_triggers_the_rebuild():
     assert_knn_matches_brute_force(model, points, np.ones(len(points)), queries, [1, 4, 25])
 
 
+def test_a_rebuild_shuffles_whatever_the_number_of_points():
+    """The rebuild reinserted in the order j * p mod n, the identity or the reversal for n with
+    p mod n near 1 or n - 1 (7901): sorted input then built a tree 482 levels deep, which
+    overflowed the 256-entry search stack (an abort, double free)."""
+    for n in (1, 2, 7901, 4196, 10007):
+        order = kdtree._shuffled(n)
+        np.testing.assert_array_equal(np.sort(order), np.arange(n))
+        if n > 100:
+            assert abs(np.corrcoef(order, np.arange(n))[0, 1]) < 0.05  # no sorted run left
+    np.testing.assert_array_equal(kdtree._shuffled(500), kdtree._shuffled(500))  # fixed
+    duplicates, line, n = 200, 20000, 7901
+    points = np.zeros((n, 2))
+    points[:duplicates, 0] = -1.0
+    points[duplicates:, 0] = np.arange(n - duplicates) / line
+    model = filled(points)
+    assert model.state_[kdtree.REBUILD_DEPTH] > 48, "the sorted line never triggered a rebuild"
+    assert model.state_[kdtree.MAX_DEPTH] < kdtree.STACK_SIZE // 2
+    assert_tree_invariants(model)
+    queries = np.array([[0.0, 0.0], [0.1, 0.0], [-1.0, 0.0], [0.2, 0.3]])
+    assert_knn_matches_brute_force(model, points, np.ones(n), queries, [1, 3, 40])
+
+
+def test_a_leaf_of_duplicates_is_in_index_order_after_a_rebuild():
+    """A rebuild left the leaf of 300 identical points out of index order, so a query read all
+    of it instead of its first k (0.4 us became 354 us near 10^5 duplicates)."""
+    t = np.linspace(1.0, 2.0, 3000)
+    points = np.vstack([np.zeros((300, 2)), np.stack([t, t], axis=1)])
+    model = filled(points)
+    assert model.state_[kdtree.REBUILD_DEPTH] > 48, "the sorted line never triggered a rebuild"
+    nodes = model.tree_[3]
+    leaves = [i for i in range(int(model.state_[kdtree.N_NODES])) if nodes[i, kdtree.LEFT] == -1]
+    assert any(nodes[i, kdtree.FLAGS] == kdtree.SAME and nodes[i, kdtree.COUNT] >= 300 for i in leaves)
+    assert_tree_invariants(model)
+    idx, _ = tree_knn(model, np.array([-0.5, 0.0]), 5)
+    np.testing.assert_array_equal(idx, np.arange(5))
+
+
 def test_knn_after_retire_sees_only_active_points():
     rng = np.random.default_rng(12)
     points = np.vstack([rng.normal(size=(800, 2)), rng.integers(0, 2, size=(200, 2))])
