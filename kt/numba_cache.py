@@ -1,13 +1,17 @@
-"""numba's on-disk cache of kt's kernels, made safe for kt's use: ``import kt`` drops stale kernels
-(``prepare``) and ``kt.kdtree``, through which every kernel is called, locks the index
-(``lock_index``; kt-plot, which compiles nothing, does not import numba).
+"""numba's on-disk cache of kt's kernels, made safe for kt's use: ``import kt`` stamps kt's cache
+entries with a hash of all of kt's sources (``prepare``) and ``kt.kdtree``, through which every
+kernel is called, locks the index (``lock_index``; kt-plot, which compiles nothing, does not
+import numba).
 
 Two gaps, both in numba's cache as of 0.68:
 
-- Staleness across files. numba keys each cached function on its own file only, but a kernel
-  compiled in explore.py carries the code of the kdtree.py functions it calls: after an edit of
-  kdtree.py alone, explore.py's cache would keep running the old tree. A hash of every kt source,
-  kept beside the cache, drops every cached kernel when any source changed.
+- Staleness across files. numba stamps each cached function's index with a hash of its own file
+  only, but a kernel compiled in explore.py carries the code of the kdtree.py functions it calls:
+  after an edit of kdtree.py alone, explore.py's cache would keep running the old tree. kt adds
+  the hash of every kt source, as this process imported them, to the stamp of each kernel of
+  kt's, so numba treats an entry written from other sources as absent, in whichever folder it
+  keeps the cache (``kt/__pycache__``, ``NUMBA_CACHE_DIR``, or ``~/.cache/numba`` when kt's
+  folder is read-only), and also when a process started before an edit saves one after it.
 - Processes saving at once. numba keeps one index per function (``<name>.nbi``: each compiled
   signature and the file of its machine code) and saves a signature by reading the index, adding
   the entry and writing it back. Two processes that compile different signatures of one function
@@ -21,45 +25,9 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import os
 from pathlib import Path
 
 HERE = Path(__file__).parent
-STAMP = "numba-sources.sha256"
-
-
-def cache_dirs() -> list[Path]:
-    """Where numba may keep kt's kernels: ``kt/__pycache__``, and the folder for kt inside
-    ``NUMBA_CACHE_DIR`` when that is set (numba then uses it instead)."""
-    dirs = [HERE / "__pycache__"]
-    root = os.environ.get("NUMBA_CACHE_DIR")
-    if root:
-        try:
-            from numba.core.caching import UserProvidedCacheLocator
-
-            dirs.append(Path(root) / UserProvidedCacheLocator.get_suitable_cache_subpath(str(HERE / "kdtree.py")))
-        except (ImportError, AttributeError):
-            pass  # another numba: its own staleness rules only
-    return dirs
-
-
-def drop_stale(folder: Path, digest: str) -> None:
-    """Delete the cached kernels in ``folder`` unless its stamp is ``digest``; then stamp it."""
-    stamp = folder / STAMP
-    try:
-        if stamp.read_text() == digest:
-            return
-    except OSError:
-        pass  # no stamp yet: treat every cached kernel as stale
-    try:
-        for stale in list(folder.glob("*.nbi")) + list(folder.glob("*.nbc")):
-            stale.unlink(missing_ok=True)
-        # Python may not have made the folder (PYTHONDONTWRITEBYTECODE): without the stamp the
-        # next start would delete the kernels this one is about to compile.
-        folder.mkdir(parents=True, exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:
-        pass  # a read-only install: numba then does not cache there either
 
 
 def _locked(method, mode: int):
@@ -82,7 +50,10 @@ def _locked(method, mode: int):
 
 
 def lock_index() -> bool:
-    """Wrap numba's index save and load in a file lock; False where that cannot be done."""
+    """Wrap numba's index save and load in a file lock, and stamp kt's entries with the digest of
+    kt's sources (``stamp_with_sources``); False where that cannot be done. Every module of kt's
+    with kernels calls it before it makes them (numba takes a kernel's stamp when it is made)."""
+    stamp_with_sources()
     try:
         import fcntl
 
@@ -106,7 +77,35 @@ def sources_digest() -> str:
     return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(HERE.glob("*.py")))).hexdigest()
 
 
+def stamp_with_sources() -> bool:
+    """Make the stamp numba keeps for each kernel of a kt file (a hash of that file) the pair of
+    it and ``sources_digest()``, the digest of the sources this process imported; False where
+    numba's layout is another."""
+    try:
+        from numba.core.caching import _SourceFileBackedLocatorMixin as Locator
+    except ImportError:
+        return False
+    if getattr(Locator.get_source_stamp, "_kt_stamped", False):
+        return True
+    if not callable(getattr(Locator, "get_source_stamp", None)):
+        return False
+    original, digest, here = Locator.get_source_stamp, sources_digest(), HERE.resolve()
+
+    def get_source_stamp(self):
+        stamp = original(self)
+        try:
+            mine = Path(self._py_file).resolve().parent == here
+        except (AttributeError, OSError, TypeError):
+            mine = False
+        return (stamp, digest) if mine else stamp
+
+    get_source_stamp._kt_stamped = True
+    get_source_stamp.__wrapped__ = original
+    Locator.get_source_stamp = get_source_stamp
+    return True
+
+
 def prepare() -> None:
-    digest = sources_digest()
-    for folder in cache_dirs():
-        drop_stale(folder, digest)
+    """At ``import kt``: the digest of kt's sources as this process imported them (a later edit
+    must not give the kernels of the old code the new digest)."""
+    sources_digest()

@@ -20,6 +20,10 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from kt.numba_cache import lock_index
+
+lock_index()  # before any kernel is made (kt/numba_cache.py says why)
+
 # The most positions one of kt's joint grids holds (the goal region's and the test points'; about
 # 2.1 million, ~100 MB while they pass through the kinematics). The paper's arms stay well below;
 # a grid of 64 values per joint would be 10^9 positions (40 GB) for five joints.

@@ -1,5 +1,5 @@
-"""kt/numba_cache.py: numba's cache index is locked while saved and loaded, and stale kernels
-are dropped wherever numba keeps kt's."""
+"""kt/numba_cache.py: numba's cache index is locked while saved and loaded, and a kernel cached
+from other kt sources is never loaded, whichever process saved it and wherever numba keeps it."""
 
 import fcntl
 import os
@@ -26,28 +26,55 @@ def test_saving_an_entry_waits_for_the_index_lock(tmp_path):
     assert finished.is_set() and index.load("key") == b"machine code"
 
 
-def test_stale_kernels_are_dropped_and_current_ones_kept(tmp_path):
-    kernel, index = tmp_path / "kdtree.insert-1.py311.1.nbc", tmp_path / "kdtree.insert-1.py311.nbi"
-    for path in (kernel, index):
-        path.write_bytes(b"x")
-    numba_cache.drop_stale(tmp_path, "digest")  # no stamp yet: stale
-    assert not kernel.exists() and not index.exists()
-    assert (tmp_path / numba_cache.STAMP).read_text() == "digest"
-    kernel.write_bytes(b"x")
-    numba_cache.drop_stale(tmp_path, "digest")
-    assert kernel.exists()  # compiled from the same sources
-    numba_cache.drop_stale(tmp_path, "other")
-    assert not kernel.exists()
+def _copy_of_kt(tmp_path) -> Path:
+    import shutil
+
+    root = tmp_path / "pkg"
+    shutil.copytree(Path(numba_cache.__file__).parent, root / "kt",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    return root
 
 
-def test_the_folder_under_numba_cache_dir_is_the_one_numba_uses(tmp_path):
-    code = ("import kt.numba_cache as c, kt.kdtree as k; "
-            "print(c.cache_dirs()[-1]); print(k.insert._cache._cache_path)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
-    ours, numbas = done.stdout.split()
-    assert ours == numbas and Path(ours).parent == tmp_path, done.stderr
-    assert (Path(ours) / numba_cache.STAMP).exists()  # import kt checked it for stale kernels
+HITS = "import kt.kdtree as k; k._shuffled(5); print(sum(k._shuffled.stats.cache_hits.values()))"
+
+
+def test_a_kernel_cached_from_other_sources_is_not_loaded(tmp_path):
+    """A process started before an edit of another kt file saved its kernel after the edit, and
+    every later process loaded that old code: numba checks a kernel's own file only, and kt's
+    stamp file was checked at import alone (a review reproduced it)."""
+    root = _copy_of_kt(tmp_path)
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(root)
+
+    def run(code):
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                              cwd=tmp_path, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+
+    early = subprocess.Popen([sys.executable, "-c", "import kt.kdtree as k; print('ready', flush=True); "
+                              "input(); " + HITS], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             text=True, env=env, cwd=tmp_path)
+    try:
+        assert early.stdout.readline().strip() == "ready"  # it imported the sources before the edit
+        early_digest = run("import kt.numba_cache as c; print(c.sources_digest())")
+        robots = root / "kt" / "robots.py"
+        robots.write_text(robots.read_text() + "\n# an edit of another file than kdtree.py\n")
+        run("import kt.kdtree")  # a process of the edited sources starts
+        out, _ = early.communicate("go\n", timeout=300)  # the early one compiles and saves
+    finally:
+        early.kill()
+    assert early.returncode == 0 and out.split() == ["0"]
+    assert run(HITS) == ["0"]  # the early process's entry is not loaded: compiled anew
+    assert run(HITS) == ["1"]  # and this one is, by a process of the same sources
+    assert run("import kt.numba_cache as c; print(c.sources_digest())") != early_digest
+
+
+def test_the_stamp_is_the_files_and_the_sources_digest():
+    import kt.kdtree as k
+
+    stamp = k.insert._cache._cache_file._source_stamp
+    assert isinstance(stamp, tuple) and stamp[1] == numba_cache.sources_digest()
 
 
 def test_a_file_system_without_locks_still_caches(tmp_path, monkeypatch):
