@@ -180,6 +180,8 @@ class NearestNeighbourInverse:
             raise ValueError(f"q (n, d) and x (n, m) must have the same rows, got {q.shape} and {x.shape}")
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(x))):
             raise ValueError("q and x must be finite (no NaN or inf)")
+        if group not in (OWN, TRANSFERRED):  # an index into the two group weights, unchecked in numba
+            raise ValueError(f"group must be OWN ({OWN}) or TRANSFERRED ({TRANSFERRED}), got {group!r}")
         if self._d is None:
             self._allocate(q.shape[1], x.shape[1])
         elif (q.shape[1], x.shape[1]) != (self._d, self._m):

@@ -274,6 +274,9 @@ def test_bad_training_data_and_goals_are_clear_errors():
         model.partial_fit([[0.0, np.nan]], [[0.0, 0.0]])
     with pytest.raises(ValueError, match="finite"):
         model.partial_fit([[0.0, 0.0]], [[np.inf, 0.0]])
+    for group in (2, -3, 200):  # an unchecked index into the two group weights in numba
+        with pytest.raises(ValueError, match=r"group must be OWN \(0\) or TRANSFERRED \(1\)"):
+            model.partial_fit([[0.0, 0.0]], [[0.0, 0.0]], group=group)
     model.partial_fit([[0.0, 0.0]], [[0.0, 0.0]])
     with pytest.raises(ValueError, match=r"expected q \(n, 2\) and x \(n, 2\)"):
         model.partial_fit([[0.0, 0.0, 0.0]], [[0.0, 0.0]])
