@@ -127,14 +127,17 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             notes.append(f"{experiment} holds runs of robot {robot}: they have a table and a figure "
                          f"of their own ({experiment}_{robot}), and the paper's figures and claims "
                          f"for {experiment} use only its {PAPER_ROBOTS[experiment]} runs")
-    if "kt_sources" in frame.columns:  # a rerun skips finished jobs after kt's code changed
+    # A rerun skips finished jobs after kt's code, or that of a class of one's own, changed.
+    for column, whose in (("kt_sources", "kt's code (results.json kt.sources)"),
+                          ("kt_classes", "its classes of one's own (results.json kt.classes)")):
+        if column not in frame.columns:
+            continue
         for (experiment, label), group in frame.groupby(["experiment", "label"]):
-            versions = set(group["kt_sources"].fillna("")) - {""}
+            versions = set(group[column].fillna("")) - {""}
             if len(versions) > 1:
                 notes.append(f"{experiment} / {label} holds runs written by {len(versions)} versions "
-                             "of kt's code (results.json kt.sources): kt-run skips a finished job "
-                             "after kt changes, so if a change altered results, rerun the label "
-                             "in a fresh folder")
+                             f"of {whose}: kt-run skips a finished job after the code changes, so "
+                             "if a change altered results, rerun the label in a fresh folder")
     frame = frame.sort_values("source_file", kind="stable")
     repeated = frame.duplicated(_KEY, keep="last")
     if repeated.any():

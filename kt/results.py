@@ -232,6 +232,8 @@ def read_results(path) -> pd.DataFrame:
     frame["settings"] = _recorded_settings(record)
     written_by = record.get("kt") if isinstance(record.get("kt"), dict) else {}
     frame["kt_sources"] = str(written_by.get("sources") or "")  # "" before kt recorded it
+    classes = written_by.get("classes") if isinstance(written_by.get("classes"), dict) else {}
+    frame["kt_classes"] = json.dumps(classes, sort_keys=True, default=str) if classes else ""
     return frame
 
 

@@ -772,8 +772,17 @@ def test_runs_of_one_label_written_by_other_kt_code_are_named_in_a_note(tmp_path
     notes = report.prepare(load_all([tmp_path]))[1]
     assert [n for n in notes if "versions of kt's code" in n] == [
         "custom / pa@180 holds runs written by 2 versions of kt's code (results.json kt.sources): "
-        "kt-run skips a finished job after kt changes, so if a change altered results, rerun the "
-        "label in a fresh folder"]
+        "kt-run skips a finished job after the code changes, so if a change altered results, rerun "
+        "the label in a fresh folder"]
+    # The same for a class of one's own whose module changed between runs of one label.
+    for seed, digest in ((0, "cccc"), (1, "dddd")):
+        write_results(tmp_path / "mine" / str(seed), rows_for("custom", "mine@180", seed, scratch_rate),
+                      meta={"kt": {"version": "x", "sources": "aaaa", "classes": {"m.Mine": digest}}})
+    notes = report.prepare(load_all([tmp_path]))[1]
+    assert [n for n in notes if "classes of one's own" in n] == [
+        "custom / mine@180 holds runs written by 2 versions of its classes of one's own (results.json "
+        "kt.classes): kt-run skips a finished job after the code changes, so if a change altered "
+        "results, rerun the label in a fresh folder"]
 
 
 def test_a_paper_preset_run_on_another_robot_is_kept_out_of_the_papers_figure_and_claims(tmp_path):
