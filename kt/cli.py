@@ -248,6 +248,14 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
             break
 
 
+def _log_to_file_only(message: str) -> None:
+    """``message`` as an ERROR line of the run's log file (kt-run.log), not of the console."""
+    record = log.makeRecord(log.name, logging.ERROR, __file__, 0, message, None, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
+
+
 def _save_record(cfg: DictConfig, output_dir: Path) -> None:
     """Hydra's record of the job (``.hydra/config.yaml``, ``hydra.yaml``, ``overrides.yaml``),
     written with the results. conf/config.yaml turns off Hydra's own write of it at the job's
@@ -420,7 +428,9 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     started = time.perf_counter()
     try:
         rows = run(settings, progress=update)
-    except ConfigError as error:  # found only while running: a map class of one's own misbehaving
+    except ConfigError as error:  # found only while running: a class of one's own misbehaving
+        if not _in_sweep():  # a sweep's job log gets it from Hydra; the console from _fail
+            _log_to_file_only(f"kt-run: error: {error}")
         _fail(str(error))  # the run started: its log (and the fit's warnings) stay
     finally:
         if bar is not None:

@@ -883,6 +883,9 @@ def test_an_inverse_model_of_ones_own_is_a_class_and_a_yaml(kt_run, tmp_path):
         "kt-run: error: explorer.model_class=models_of_our_own.WrongShape: predict returned shape "
         "(1, 1) for 1 position; it must return one row of 2 joint angles per position"]
     assert not (tmp_path / "wrong" / "run" / "results.csv").exists()
+    # The run's log says why too (it was left empty, the sentence on the console only).
+    assert (tmp_path / "wrong" / "run" / "kt-run.log").read_text().rstrip().endswith(
+        "[kt][ERROR] - " + output_lines(wrong)[0])
 
 
 def test_a_refused_run_leaves_what_was_there_and_odd_labels_resume(tmp_path):
