@@ -228,7 +228,9 @@ class ExplorerConfig:
         return int(math.floor(seconds * self.rate + 1e-6))
 
     def validate(self) -> None:
-        _check(self.name == "goal_babbling", "explorer.name", self.name, "valid explorers: goal_babbling")
+        _check(self.name == "goal_babbling", "explorer.name", self.name,
+               "kt's one explorer is goal_babbling (an explorer file of one's own, with an inverse "
+               "model of one's own, keeps that name: leave name: out of it)")
         k_allowed = (f"it must be an integer from 1 to {MAX_K} (the model averages the commands of "
                      "k samples; the evaluation keeps k neighbours for every test point)")
         _integer("explorer.k", self.k, 1, k_allowed)
