@@ -31,7 +31,6 @@ import pandas as pd
 REFERENCE = "scratch"
 ORACLE = "lpa@900 thr=0.005"  # the paper's ground-truth filter at its best threshold (Fig. 5)
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # Fig. 5b: fractions of the total time
-TABLE_STEP = {"two_link": 120.0, "three_link": 600.0}  # seconds between report-table columns
 NEGATIVE_TRANSFER_TIMES = (1800.0, 3000.0, 5000.0)
 PAPER_REUSE = {0.001: 0.321, 0.005: 0.826, 0.01: 0.9275, 0.02: 0.9825, 0.05: 0.9979}
 PAPER_ACCURACY_THREE_LINK = 0.9275
@@ -1122,9 +1121,9 @@ def _table_times(frame, experiment, robot) -> list[float]:
     """Evaluation times for the report's per-experiment table, final time excluded."""
     times = _select(frame, experiment, robot)["time"].unique()
     total = float(times.max())
-    step = TABLE_STEP.get(robot)
-    if step is None:
-        step = next((s for s in (60, 120, 300, 600, 1200, 3000, 6000) if total / s <= 10), total)
+    # At most 10 columns: the paper's 1000 s (two-link) every 120 s and 5000 s every 600 s, a 300 s
+    # run every 60 s (a fixed 120 s per robot left a transfer at 180 s without its column).
+    step = next((s for s in (60, 120, 300, 600, 1200, 3000, 6000) if total / s <= 10), total)
     chosen = []
     for target in np.arange(step, total, step):
         t = time_at_or_before(times, target)

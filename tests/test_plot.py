@@ -232,8 +232,8 @@ def test_runs_that_differ_only_in_duration_make_one_curve(tmp_path):
     table = report.experiment_table(report.prepare(load_all([runs / "d300", runs / "d600"]))[0],
                                     "custom", "two_link")
     row = next(line for line in table.splitlines() if line.startswith("| scratch |"))
-    assert row.split(" | ")[1] == "3" and row.count("(2 of 3 seeds)") == 3, row  # 360 s, 480 s, final
-    assert "240 s" in table and row.split(" | ")[3].count("seeds") == 0, row  # 240 s: all three
+    assert row.split(" | ")[1] == "3" and row.count("(2 of 3 seeds)") == 5, row  # 360-540 s, final
+    assert "| 240 s |" in table and row.split(" | ")[5].count("seeds") == 0, row  # 240 s: all three
     figure = plot.custom_figure(report.prepare(load_all([runs / "d300", runs / "d600"]))[0], "custom", "two_link")
     assert [t.get_text() for t in figure.axes[0].get_legend().get_texts()] == ["scratch (n=2–3)"]
     # A label shorter than the table (its own final, "at 300 s"), one seed shorter still: its
@@ -515,6 +515,17 @@ def test_an_out_folder_that_cannot_be_made_is_one_sentence(fig3_runs, capsys):
     assert plot.main([str(fig3_runs), "--out", "/proc"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("kt-plot: error: cannot write into --out /proc:"), lines
+
+
+def test_a_short_runs_table_has_a_column_at_its_transfer(tmp_path):
+    """The two-link table had a column every 120 s whatever the duration: a 300 s run with its
+    transfer at 180 s had 120 s, 240 s and final, and no column at the transfer."""
+    times = tuple(30.0 * i for i in range(11))
+    write_condition(tmp_path, "custom", "scratch", scratch_rate, times=times)
+    write_condition(tmp_path, "custom", "lpa@180", scratch_rate, transfer="lpa", transfer_at=180.0, times=times)
+    table = report.experiment_table(report.prepare(load_all([tmp_path]))[0], "custom", "two_link")
+    header = table.splitlines()[0]
+    assert "| 60 s | 120 s | 180 s | 240 s | final (300 s) |" in header, header
 
 
 def test_report_without_any_known_experiment(tmp_path):
