@@ -403,6 +403,11 @@ def _other_task_spaces(robot: str, frame=None) -> Figure | None:
     if len(pairs) > 1:
         _say(f"warning: the runs of robot {robot!r} recorded {len(pairs)} different {what}; "
              f"task_spaces_{robot} shows the one of the most runs ({pairs[0][1]} results file(s))")
+    elif what == "arm pairs" and frame is not None and len(
+            targets := _recorded_pairs(frame, robot, sides=("target",))) > 1:
+        # Scratch runs record no source arm: a target of theirs alone was not counted above.
+        _say(f"warning: the runs of robot {robot!r} recorded {len(targets)} different target arms; "
+             f"task_spaces_{robot} shows the one of its transfer runs ({pairs[0][1]} results file(s))")
     pair = pairs[0][0]
     title = (f"Task spaces of the {robot} robots" if pair.source is not None
              else f"Task space of the {robot} target (its runs record no source)")

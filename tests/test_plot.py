@@ -569,6 +569,17 @@ def test_a_robot_of_the_command_line_gets_the_task_spaces_its_runs_recorded(tmp_
                                      "robot.target.joint_limits": [[-1.0, 0.0], [0.4, 2.9]]}})
     solo = dict(plot.figure_jobs(report.prepare(load_all([tmp_path / "scratch_only"]))[0]))["task_spaces_solo"]()
     assert [t.get_text() for legend in solo.legends for t in legend.get_texts()] == ["target (links 0.6, 0.6 m)"]
+    # Transfer runs of one pair beside scratch runs of another target: the figure shows the pair,
+    # and says the other target is there (scratch runs were not counted).
+    write_results(tmp_path / "mixed" / "lpa", rows_for("custom", "lpa@180", 0, scratch_rate, robot="mix"),
+                  meta={"settings": {**arms, "robot.target.lengths": [0.4, 0.4]}})
+    write_results(tmp_path / "mixed" / "scratch", rows_for("custom", "scratch", 0, scratch_rate, robot="mix"),
+                  meta={"settings": {"robot.target.lengths": [0.6, 0.6],
+                                     "robot.target.joint_limits": [[-1.0, 0.0], [0.4, 2.9]]}})
+    capsys.readouterr()
+    dict(plot.figure_jobs(report.prepare(load_all([tmp_path / "mixed"]))[0]))["task_spaces_mix"]()
+    assert ("recorded 2 different target arms; task_spaces_mix shows the one of its transfer runs "
+            "(1 results file(s))") in capsys.readouterr().err
     # Files without recorded arms fall back on conf/robot/NAME.yaml, or name the robot unknown.
     write_results(tmp_path / "old", rows_for("custom", "lpa@180", 0, scratch_rate, robot="other"))
     assert dict(plot.figure_jobs(report.prepare(load_all([tmp_path / "old"]))[0]))["task_spaces_other"]() is None
