@@ -10,6 +10,7 @@ import contextlib
 import functools
 import json
 import logging
+import math
 import os
 import shlex
 import shutil
@@ -401,7 +402,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             suspect = results.read_bytes()
         elif recorded is None:
             _fail(f"{results} was not written by kt-run for this configuration (it has no "
-                  "results.json); refusing to overwrite it (choose another hydra.run.dir / "
+                  "readable results.json); refusing to overwrite it (choose another hydra.run.dir / "
                   "hydra.sweep.dir, or move it)", error=OutputExists)
         else:
             differences = _differences(settings, read_record(output_dir))
@@ -436,6 +437,10 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - started
+    broken = [row["time"] for row in rows if not all(math.isfinite(row[c]) for c in ("reaching_rate", "mean_error"))]
+    if broken:  # kt-plot would skip the file, and a rerun never find it complete: write nothing
+        _fail(f"the run's evaluation at {broken[0]:g} s gave a reaching rate or mean error that is not a "
+              "number (an overflow in the model's arithmetic?); no results were written")
     with _folder_lock(output_dir):  # the check and the writes as one step
         _refuse_if_written_meanwhile(results, state_before)
         if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:

@@ -34,6 +34,8 @@ MAX_ANGLE = 1e4  # radians a joint limit may lie from zero (degrees typed as rad
 MAX_NOISE = 1000.0  # explorer.noise in joint ranges (above 1 already warned of): beyond, overflow
 MIN_CELL = 1e-6  # metres: the finest goal cell and test-point spacing (1e-300 overflowed a cast)
 MAX_RESTARTS = 100  # transfer.n_restarts of LPA's splitting
+MAX_WEIGHT = 1e6  # transfer.weight: 1e308 overflowed the weighted mean (NaN errors from the transfer on)
+MAX_EPOCHS = 1000  # transfer.mlp_epochs: passes over every sample at each training (1e6 ran on for minutes)
 MAX_LINKS = 13  # the goal region and the test points come from a joint grid of at most
 # kt.robots.GRID_POINTS positions: 3 values per joint up to 13 joints, 2 (the limits alone) beyond
 
@@ -345,6 +347,9 @@ class TransferConfig:
                "again: 100000 ran for minutes)")
         _positive("transfer.reg_covar", self.reg_covar)
         _positive("transfer.weight", self.weight)
+        _check(self.weight <= MAX_WEIGHT, "transfer.weight", self.weight,
+               f"it must be a positive number of at most {MAX_WEIGHT:g} (the transferred samples' "
+               "weight beside one's own, 1; larger overflows the weighted mean)")
         if self.weight_decay is not None:
             _positive("transfer.weight_decay", self.weight_decay)
         if self.forget_radius is not None:
@@ -358,7 +363,9 @@ class TransferConfig:
                "class of one's own with log_density(z)")
         _check(self.inverse_model in INVERSE_MODELS, "transfer.inverse_model", self.inverse_model,
                f"valid: {', '.join(INVERSE_MODELS)}")
-        _integer("transfer.mlp_epochs", self.mlp_epochs, 1, "it must be an integer >= 1")
+        _integer("transfer.mlp_epochs", self.mlp_epochs, 1, f"it must be an integer from 1 to {MAX_EPOCHS}")
+        _check(self.mlp_epochs <= MAX_EPOCHS, "transfer.mlp_epochs", self.mlp_epochs,
+               f"it must be an integer from 1 to {MAX_EPOCHS} (each epoch passes over every sample)")
         _check(0 <= self.filter_quantile < 1, "transfer.filter_quantile", self.filter_quantile,
                "it must be a fraction in [0, 1)")
 
@@ -392,9 +399,11 @@ class ScheduleConfig:
         _positive("schedule.duration", self.duration)
         _positive("schedule.eval_every", self.eval_every)
         evaluations = self.duration / self.eval_every
-        _check(evaluations <= MAX_EVALUATIONS, "schedule.eval_every", self.eval_every,
-               f"schedule.duration / schedule.eval_every must be at most {MAX_EVALUATIONS:,} "
-               f"evaluations, and {self.duration:g} / {self.eval_every:g} is {evaluations:,.0f}")
+        if evaluations > MAX_EVALUATIONS:  # either key may be the mistake: both named
+            many = f"{evaluations:,.0f}" if evaluations < 1e12 else f"{evaluations:.3g}"
+            raise ConfigError(f"schedule.duration={self.duration:g} with schedule.eval_every="
+                              f"{self.eval_every:g} is not allowed: a run evaluates at most "
+                              f"{MAX_EVALUATIONS:,} times (duration / eval_every), and this is {many}")
         if transfer.method != "none":
             _check(math.isfinite(self.transfer_at) and 0 < self.transfer_at <= self.duration,
                    "schedule.transfer_at", self.transfer_at,

@@ -189,6 +189,10 @@ def read_results(path) -> pd.DataFrame:
     except OSError as error:  # no read permission, say
         raise ResultsError(f"{path}: cannot be read ({error.strerror})") from None
     record = read_record(path.parent)
+    if not record and (path.parent / META_NAME).exists():  # else the checks below are off
+        raise ResultsError(f"{path}: the {META_NAME} beside it is not the record kt-run writes "
+                           "(not valid JSON, or not an object), so the file cannot be checked "
+                           "against it; rerun the job, or remove both files")
     try:
         # In the text columns only an empty cell is missing: a run labelled NA, nan or None keeps
         # its label (pandas reads those words as missing by default, and the file then looked
@@ -224,8 +228,9 @@ def read_results(path) -> pd.DataFrame:
     required = ["label", "seed", "time", "reaching_rate", "mean_error"]
     incomplete = frame[required].isna().any(axis=1)
     if incomplete.any():
+        lacking = [c for c in required if frame.loc[incomplete, c].isna().any()]
         raise ResultsError(
-            f"{path}: {int(incomplete.sum())} row(s) lack label, seed, time or reaching_rate "
+            f"{path}: {int(incomplete.sum())} row(s) lack a value of {', '.join(lacking)} "
             "(truncated or edited file)"
         )
     frame["source_file"] = str(path)

@@ -448,6 +448,20 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
         read_results(path)
     path.write_text(whole)
     assert len(read_results(path)) == 3
+    # A results.json that is not kt-run's record (bad JSON, a list, null) turned every check off:
+    # an edited rate was plotted as real.
+    path.write_text(whole.replace("0.5,0.1", "0.9,0.1", 1))
+    for text in ('{"sha256": ', "[1, 2]", "null"):
+        (tmp_path / "results.json").write_text(text)
+        with pytest.raises(ResultsError, match=r"the results.json beside it is not the record kt-run "
+                                               r"writes .* cannot be checked against it"):
+            read_results(path)
+    (tmp_path / "results.json").unlink()  # no record at all: a hand-made file, read as it is
+    assert len(read_results(path)) == 3
+    # A row without a mean error names that column, not four others.
+    path.write_text(whole.replace("0.5,0.1", "0.5,", 1))
+    with pytest.raises(ResultsError, match=r"1 row\(s\) lack a value of mean_error \("):
+        read_results(path)
 
 
 @pytest.mark.parametrize("column, value, allowed", [
