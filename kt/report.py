@@ -500,7 +500,7 @@ def rate_at(frame, experiment, label, time, robot=None, column="reaching_rate"):
     actual = time_at_or_before(rows["time"].unique(), time) if len(rows) else None
     if actual is None or time > rows["time"].max() + _TOL:
         return None
-    values = rows.loc[np.isclose(rows["time"], actual), column].dropna()
+    values = rows.loc[np.isclose(rows["time"], actual, rtol=0, atol=_TOL), column].dropna()
     if values.empty:
         return None
     return float(values.mean()), float(values.std(ddof=1)), int(values.size), actual
@@ -525,7 +525,7 @@ def paired_difference(
         return None
 
     def at(part):
-        part = part[np.isclose(part["time"], actual)]
+        part = part[np.isclose(part["time"], actual, rtol=0, atol=_TOL)]
         return part.set_index(["robot", "seed"])[column]
 
     joined = pd.concat([at(own), at(ref)], axis=1, join="inner", keys=["own", "ref"]).dropna()

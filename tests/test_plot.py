@@ -542,6 +542,16 @@ def test_a_short_runs_table_has_a_column_at_its_transfer(tmp_path):
     assert "| 60 s | 120 s | 180 s | 240 s | final (300 s) |" in header, header
 
 
+def test_evaluations_a_millisecond_apart_are_not_averaged_as_seeds(tmp_path):
+    """rate_at matched times with np.isclose's relative tolerance (1e-5: 1.2 ms at 120 s, 1 s at
+    1e5 s), so one run's evaluations at 119.999, 120 and 120.001 s read as three seeds."""
+    times = (0.0, 119.999, 120.0, 120.001, 200.0)
+    write_condition(tmp_path, "custom", "scratch", lambda t, seed: t / 1000.0, seeds=[0], times=times)
+    frame = report.prepare(load_all([tmp_path]))[0]
+    mean, sd, n, actual = report.rate_at(frame, "custom", "scratch", 120.0)
+    assert (mean, n, actual) == (pytest.approx(0.12), 1, 120.0) and math.isnan(sd)
+
+
 def test_report_without_any_known_experiment(tmp_path):
     write_condition(tmp_path, "custom", "scratch", scratch_rate)
     text = report.build_report(load_all([tmp_path]))
