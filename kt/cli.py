@@ -544,8 +544,8 @@ def _check_overrides(args: list[str]) -> str | None:
     Hydra reports a wrong type (``transfer.threshold=abc``) or an unknown option
     (``robot=nope``) as a multi-line dump before any job runs. This checks the ``key=value``
     overrides against the schema and the packaged groups (and those of ``--config-dir DIR``)
-    first; what it cannot judge (range sweeps' values, ``~`` overrides, ``hydra.*``, another
-    primary config, ``hydra.searchpath``) is left to Hydra. A key the schema does not have
+    first; what it cannot judge (range sweeps' values, ``hydra.*``, another primary config,
+    ``hydra.searchpath``) is left to Hydra; a ``~`` deletion of kt's keys or groups is refused. A key the schema does not have
     (``schedule.durations=500``, ``+transfer.treshold=0.01``) is refused here: Hydra would print a
     traceback for the first and silently add the second, which kt never reads. So is a sweep
     without ``-m`` (``transfer=pa,lpa``), which Hydra answers with a multi-line message.
@@ -561,7 +561,8 @@ def _check_overrides(args: list[str]) -> str | None:
         return None  # another primary config, or folders this cannot see
     extra, rest = _config_dirs(args)  # --config-dir DIR: its groups' options count too
     try:
-        overrides = OverridesParser.create().parse_overrides([a for a in rest if "=" in a and not a.startswith("-")])
+        overrides = OverridesParser.create().parse_overrides(
+            [a for a in rest if ("=" in a or a.startswith("~")) and not a.startswith("-")])
     except Exception:
         return None  # a syntax error: Hydra explains those well
     schema = OmegaConf.structured(Settings)
@@ -577,6 +578,16 @@ def _check_overrides(args: list[str]) -> str | None:
                 and override.value() is None):  # hydra/launcher=null: Hydra's traceback otherwise
             return (f"{key}=null is not allowed: a config group takes one of its configs (leave "
                     f"{key} out for its default)")
+        if (key in ("hydra.run.dir", "hydra.sweep.dir") and override.type.name != "DEL"
+                and not override.is_sweep_override() and not str(override.value() or "").strip()):
+            return (f"{key}='' is not allowed: an empty folder name writes into the current folder; "
+                    f"give a path ({key}=. for the current folder)")
+        if override.type.name == "DEL" and not key.startswith("hydra") and override.package is None:
+            # ~transfer ran the schema's defaults (lpa@180) without a word; ~schedule.duration
+            # and ~transfer.threshold gave Hydra's multi-line errors (the latter a wrong one).
+            return (f"{override.input_line} is not allowed: kt's groups and keys cannot be deleted "
+                    f"(the schema's default would run in their place); set {key}=VALUE, or leave it "
+                    "out for its default")
         if override.package is not None or key.startswith("hydra") or override.type.name == "DEL":
             continue
         if override.is_sweep_override() and not multirun:

@@ -1031,6 +1031,13 @@ def test_plain_parameter_overrides_pass_where_a_preset_lists_the_key_and_glob_sw
                                  "++transfer.map_params.ridge=5"]) is None
     assert cli._check_overrides(["-m", "transfer=glob(*)"]) is None
     assert "it sweeps over no value" in cli._check_overrides(["-m", "transfer=glob(zz*)"])
+    # ~transfer ran lpa@180 silently; an empty run folder wrote into the current one.
+    for deleted in ("~transfer", "~schedule.duration", "~transfer.threshold=0.01", "~seed"):
+        assert cli._check_overrides([deleted]).startswith(
+            f"{deleted} is not allowed: kt's groups and keys cannot be deleted"), deleted
+    assert cli._check_overrides(["hydra.run.dir=''"]).startswith("hydra.run.dir='' is not allowed")
+    assert cli._check_overrides(["-m", "hydra.sweep.dir=", "seed=0,1"]).startswith("hydra.sweep.dir=''")
+    assert cli._check_overrides(["hydra.run.dir=."]) is None
     assert "explorer.k is no group" in cli._check_overrides(["-m", "explorer.k=glob(*)"])
     from kt.config import Settings
     assert Settings(label="").validate().run_label == "lpa@180"
