@@ -962,14 +962,17 @@ def _check_jobs(args: list[str]) -> str | None:
              if a.lstrip("+").startswith("hydra.launcher.n_jobs=")]
     if not given and "KT_JOBS" in os.environ:  # the default an override replaces
         given = [("KT_JOBS", os.environ["KT_JOBS"])]
+    cores = os.cpu_count() or 1
+    most = 4 * cores  # KT_JOBS=1000 hung a two-job sweep starting its workers
     for name, value in given:
         try:
-            ok = int(value) != 0
+            ok = 1 <= int(value) <= most or -cores <= int(value) <= -1
         except ValueError:
             ok = False
         if not ok:
-            return (f"{name}={value!r} is not allowed: it must be a non-zero integer, how many jobs "
-                    "the joblib launcher runs at once (-1: one per core)")
+            return (f"{name}={value!r} is not allowed: it must be how many jobs the joblib launcher "
+                    f"runs at once, an integer from 1 to {most} (4 per core), or from -1 (one per "
+                    f"core) to -{cores} (joblib's count of all cores but |n| - 1)")
     return None
 
 

@@ -67,6 +67,23 @@ def run_presets(commands: dict, slots: int, env=None, poll: float = 0.05) -> tup
     return seconds, failure
 
 
+def _hydra_path_problem(path: str) -> str | None:
+    """What Hydra's override grammar would make of ``hydra.sweep.dir=PATH`` other than PATH: a
+    ``${...}`` it resolves (``${now:%H}`` ran every job in another folder than kt-plot read), a
+    comma it sweeps over, a character it refuses (``=``, a quote, brackets)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    if "${" in path:
+        return "it holds ${...}, which Hydra resolves as an interpolation"
+    try:
+        value = OverridesParser.create().parse_overrides([f"hydra.sweep.dir={path}"])[0].value()
+    except Exception:
+        return "Hydra's override grammar cannot read it as one folder name (it holds one of ~ # ! = { } [ ] ( ) ' \" & ; ^ < >)"
+    if value != path:
+        return "Hydra reads it as something else than one folder name (a comma makes a sweep)"
+    return None
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="outputs")
@@ -77,6 +94,9 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
     out = Path(args.out)
+    problem = _hydra_path_problem(str(out / "runs" / "fig3a"))
+    if problem:
+        parser.error(f"--out {args.out!r} is not allowed: {problem}; choose a folder name without it")
     env = dict(os.environ, KT_NO_PROGRESS="1")
     started = time.perf_counter()
     presets = [p for p in LONGEST_FIRST if p in args.only]

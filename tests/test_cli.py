@@ -628,9 +628,17 @@ def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is
     monkeypatch.delenv("KT_JOBS", raising=False)
     assert cli._check_jobs(joblib) is None and cli._check_jobs([*joblib, "hydra.launcher.n_jobs=-1"]) is None
     assert cli._check_jobs([*joblib, "hydra.launcher.n_jobs=abc"]).startswith(
-        "hydra.launcher.n_jobs='abc' is not allowed: it must be a non-zero integer")
+        "hydra.launcher.n_jobs='abc' is not allowed: it must be how many jobs")
     monkeypatch.setenv("KT_JOBS", "2")
     assert cli._check_jobs(joblib) is None
+    monkeypatch.setenv("KT_JOBS", "1000")  # hung a two-job sweep starting a thousand workers
+    cores = os.cpu_count() or 1
+    assert cli._check_jobs(joblib) == (
+        f"KT_JOBS='1000' is not allowed: it must be how many jobs the joblib launcher runs at once, an "
+        f"integer from 1 to {4 * cores} (4 per core), or from -1 (one per core) to -{cores} (joblib's "
+        "count of all cores but |n| - 1)")
+    monkeypatch.setenv("KT_JOBS", str(-cores - 1))  # joblib: no worker at all
+    assert cli._check_jobs(joblib).startswith(f"KT_JOBS='{-cores - 1}' is not allowed")
     monkeypatch.setenv("KT_JOBS", "abc")
     assert cli._check_jobs(["-m", "seed=0,1"]) is None  # only the joblib launcher reads it
     assert cli._check_jobs([*joblib, "hydra.launcher.n_jobs=2"]) is None  # the override wins

@@ -63,3 +63,14 @@ def test_ctrl_c_stops_the_running_presets(reproduce, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         reproduce.run_presets({"long": _python("import time; time.sleep(60)")}, slots=1)
     assert len(started) == 1 and started[0].returncode == -signal.SIGTERM  # stopped, not waited for
+
+
+@pytest.mark.parametrize("out, said", [("/tmp/x/${now:%H}", "Hydra resolves as an interpolation"),
+                                       ("/tmp/a,b", "a comma makes a sweep"),
+                                       ("/tmp/it's", "cannot read it as one folder name")])
+def test_an_out_hydra_would_read_as_something_else_is_refused_before_any_run(reproduce, out, said, capsys):
+    """--out '/tmp/x/${now:%H}' ran every job in /tmp/x/02/runs, then kt-plot found no results."""
+    with pytest.raises(SystemExit) as exit:
+        reproduce.main(["--out", out])
+    assert exit.value.code == 2 and said in capsys.readouterr().err
+    assert reproduce._hydra_path_problem("/tmp/a b/runs/fig3a") is None
