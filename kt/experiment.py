@@ -438,6 +438,12 @@ def run(settings: Settings, progress=None) -> list[dict]:
     _warn_if_fine_goal_cells(settings, target, explorer.region)
     if settings.transfer.method != "none":
         _warn_if_source_limits_narrower(pair)
+    schedule = settings.schedule
+    if schedule.eval_every > schedule.duration:
+        log.warning("schedule.eval_every=%g s is longer than schedule.duration=%g s: the run is "
+                    "evaluated at 0 s and at its end only%s", schedule.eval_every, schedule.duration,
+                    "" if settings.transfer.method == "none" else
+                    ", so the report has no point just after the transfer to measure its lift at")
     if cfg.noise > WIDE_NOISE:
         log.warning("explorer.noise=%g is a standard deviation of %g joint ranges: most commands are "
                     "clipped to a joint limit (the default is 0.05)", cfg.noise, cfg.noise)

@@ -581,7 +581,7 @@ def test_options_that_do_nothing_in_a_run_are_named_in_warnings(settings_for, ca
         run(settings_for(*SMALL, "transfer=pa", "transfer.c_min=0.5", "transfer.max_components=3",
                          "transfer.filter_quantile=0.3", "explorer.goal_cell=5",
                          "explorer.motor_babbling=60"))
-    assert [r.getMessage() for r in caplog.records] == [
+    assert [r.getMessage() for r in caplog.records if not r.getMessage().startswith("domain map")] == [
         "transfer.c_min=0.5, transfer.max_components=3 have no effect with transfer=pa (they are "
         "LPA's options; PA fits one map)",
         "transfer.filter_quantile=0.3 has no effect with transfer.filter=none (it is the density "
@@ -605,6 +605,13 @@ def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(setting
     count = int(coarse.split(" leaves ")[1].split()[0])
     assert 1 <= count < 100 and f"steps of {100 / count:.0f} %" in coarse
     assert said[1].startswith("explorer.noise=3 is a standard deviation of 3 joint ranges")
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="kt"):  # an impossible schedule ran unremarked
+        rows = run(settings_for(*SMALL, "schedule.eval_every=100"))
+    assert [r["time"] for r in rows] == [0.0, 60.0]
+    assert [r.getMessage() for r in caplog.records if not r.getMessage().startswith("domain map")] == [
+        "schedule.eval_every=100 s is longer than schedule.duration=60 s: the run is evaluated at 0 s "
+        "and at its end only, so the report has no point just after the transfer to measure its lift at"]
 
 
 def test_a_tolerance_wider_than_the_arm_and_narrower_source_limits_are_named_in_warnings(settings_for,
