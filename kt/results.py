@@ -233,6 +233,16 @@ def read_results(path) -> pd.DataFrame:
             f"{path}: {int(incomplete.sum())} row(s) lack a value of {', '.join(lacking)} "
             "(truncated or edited file)"
         )
+    seeds = frame["seed"]
+    odd = (seeds % 1 != 0) | (seeds < 0) | (seeds >= 2.0**63)  # kt-run's seeds: 0 <= seed < 2**63
+    if odd.any():
+        bad = seeds[odd].iloc[0]
+        raise ResultsError(f"{path}: column 'seed' holds {bad:g}, not a whole number kt-run could "
+                           "have seeded a run with (an edited file?)")
+    repeated = frame.duplicated(["experiment", "robot", "label", "seed", "time"])
+    if repeated.any():
+        raise ResultsError(f"{path}: {int(repeated.sum())} row(s) repeat the label, seed and time of "
+                           "another row (kt-run writes one row per evaluation: an edited file?)")
     frame["source_file"] = str(path)
     frame["settings"] = _recorded_settings(record)
     written_by = record.get("kt") if isinstance(record.get("kt"), dict) else {}
@@ -314,7 +324,10 @@ def find_results(directories) -> list[Path]:
             found.extend(_walk(directory))
         else:
             raise ResultsError(f"{directory}: no such directory")
-    return sorted(set(found))
+    unique = {}  # one file given twice (sw1 and sw1/../sw1) is one file, read once
+    for path in found:
+        unique.setdefault(path.resolve(), path)
+    return sorted(unique.values())
 
 
 def load_all(directories) -> pd.DataFrame:

@@ -458,6 +458,17 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
             read_results(path)
     (tmp_path / "results.json").unlink()  # no record at all: a hand-made file, read as it is
     assert len(read_results(path)) == 3
+    # A seed kt-run cannot have run, and a row given twice, are not read as runs.
+    header, first, *rest = whole.splitlines(keepends=True)
+    seed_at = header.split(",").index("seed")
+    half = first.split(",")
+    half[seed_at] = "0.5"
+    path.write_text(header + ",".join(half) + "".join(rest))
+    with pytest.raises(ResultsError, match=r"column 'seed' holds 0.5, not a whole number"):
+        read_results(path)
+    path.write_text(header + first + first + "".join(rest))
+    with pytest.raises(ResultsError, match=r"1 row\(s\) repeat the label, seed and time of another row"):
+        read_results(path)
     # A row without a mean error names that column, not four others.
     path.write_text(whole.replace("0.5,0.1", "0.5,", 1))
     with pytest.raises(ResultsError, match=r"1 row\(s\) lack a value of mean_error \("):
@@ -1077,6 +1088,9 @@ def test_results_are_found_through_symlinked_folders_once(fig3_runs, tmp_path):
     (tmp_path / "links" / "again").symlink_to(fig3_runs, target_is_directory=True)  # read once
     (tmp_path / "links" / "loop").symlink_to(tmp_path / "links", target_is_directory=True)
     assert len(find_results([tmp_path / "links"])) == len(find_results([fig3_runs])) > 0
+    # The same folder spelt three ways is read once (kt-plot counted each spelling).
+    spelt = [fig3_runs, f"{fig3_runs}/", fig3_runs / ".." / fig3_runs.name]
+    assert len(find_results(spelt)) == len(find_results([fig3_runs]))
 
 
 def test_the_best_threshold_claim_says_how_far_0005_m_is_from_the_best(tmp_path):
