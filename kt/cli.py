@@ -227,19 +227,28 @@ def _refuse_if_written_meanwhile(results: Path, state_before) -> None:
               "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
 
 
+def _refuse_existing(output_dir: Path, message: str) -> None:
+    """Refuse a run into a folder whose results are not its own; a single run leaves the folder
+    as it found it (its log lines go too)."""
+    if not _in_sweep():
+        _discard_unused_run_dir(output_dir)
+    _fail(message, error=OutputExists)
+
+
 def _discard_unused_run_dir(output_dir: Path) -> None:
-    """Remove what Hydra wrote into a run directory for a run that never started (a bad value)."""
-    if (output_dir / RESULTS_NAME).exists():
-        return
+    """Remove what Hydra wrote into a run directory for a run that never started (a bad value,
+    or results of another run there: then only this run's log lines go)."""
     before = _BEFORE_RUN if _BEFORE_RUN.get("dir") == os.path.abspath(output_dir) else {}
-    if not before.get("record"):  # a record there before kt-run is someone's: left alone
-        shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
     size = before.get("logs", {}).get(log_file.name)
     if log_file.is_file() and size is None:
         log_file.unlink()
     elif log_file.is_file() and log_file.stat().st_size > size:  # only this run's lines go
         os.truncate(log_file, size)
+    if (output_dir / RESULTS_NAME).exists():
+        return
+    if not before.get("record"):  # a record there before kt-run is someone's: left alone
+        shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
     if before.get("existed"):  # a folder there before kt-run, even an empty one, stays
         return
     for folder in (output_dir, *_MADE_FOR_RUN):  # only while nothing else is there
@@ -384,9 +393,9 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     suspect, damage = None, None  # a damaged results.csv's bytes, or those of one taken for this
     # job's interrupted write; and what is wrong with the first
     if results.exists() and not os.access(results, os.R_OK):
-        _fail(f"{results} cannot be read by this user, so kt-run cannot tell whose results it "
+        _refuse_existing(output_dir, f"{results} cannot be read by this user, so kt-run cannot tell whose results it "
               "holds; refusing to overwrite it (fix its permissions, or choose another "
-              "hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
+              "hydra.run.dir / hydra.sweep.dir)")
     if results.exists():
         recorded = completed_config_hash(output_dir)
         damage = _damage(results) if recorded == config_hash else None
@@ -401,14 +410,14 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             log.warning("%s has no readable results.json (an interrupted write); running again", results)
             suspect = results.read_bytes()
         elif recorded is None:
-            _fail(f"{results} was not written by kt-run for this configuration (it has no "
+            _refuse_existing(output_dir, f"{results} was not written by kt-run for this configuration (it has no "
                   "readable results.json); refusing to overwrite it (choose another hydra.run.dir / "
-                  "hydra.sweep.dir, or move it)", error=OutputExists)
+                  "hydra.sweep.dir, or move it)")
         else:
             differences = _differences(settings, read_record(output_dir))
-            _fail(f"{results} already holds results of a different configuration{differences}; refusing "
-                  "to overwrite them (choose another hydra.run.dir / hydra.sweep.dir, or move them)",
-                  error=OutputExists)
+            _refuse_existing(output_dir, f"{results} already holds results of a different configuration"
+                             f"{differences}; refusing to overwrite them (choose another hydra.run.dir "
+                             "/ hydra.sweep.dir, or move them)")
     state_before = _file_state(results)
     classes = _own_classes(settings)  # before the run: the code this process imported
     if suspect is None and (twin := _finished_twin(settings, output_dir, classes)) is not None:

@@ -488,6 +488,8 @@ def test_results_of_unknown_origin_are_never_overwritten(reruns):
     lines = output_lines(results["orphan"])
     assert results["orphan"].returncode == 2 and len(lines) == 1, lines
     assert "was not written by kt-run" in lines[0] and "refusing to overwrite" in lines[0]
+    # A refused run writes nothing there, not even its (empty) log.
+    assert sorted(p.name for p in run_dirs["orphan"].iterdir()) == ["results.csv"]
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
