@@ -988,6 +988,22 @@ def _check_jobs(args: list[str]) -> str | None:
 _LAUNCHER_EXTRAS = {"ray": "ray"}  # launcher configs whose plugin is an optional extra of kt
 
 
+@functools.lru_cache(maxsize=8)
+def _hydra_group_options(group: str, config_dirs: tuple[str, ...]) -> list[str]:
+    """The options Hydra sees for ``group`` (``hydra/launcher``): kt's, its plugins', and those of
+    the ``--config-dir`` folders; [] where Hydra's internals are another shape."""
+    try:
+        from hydra._internal.config_repository import ConfigRepository
+        from hydra._internal.utils import create_config_search_path
+
+        search_path = create_config_search_path("pkg://kt.conf")
+        for folder in config_dirs:
+            search_path.append("command-line", f"file://{Path(folder).resolve()}")
+        return sorted(ConfigRepository(search_path).get_group_options(group))
+    except Exception:
+        return []
+
+
 def _check_launcher(args: list[str]) -> str | None:
     """One sentence if ``hydra/launcher=NAME`` names a packaged launcher whose plugin is not
     installed; Hydra would fail on it with a traceback."""
@@ -995,6 +1011,21 @@ def _check_launcher(args: list[str]) -> str | None:
     import shutil
     from importlib.resources import files
 
+    modes = {mode for arg in args for mode, flags in (("-m", ("-m", "--multirun")), ("--cfg", ("-c", "--cfg")),
+                                                       ("--info", ("-i", "--info")),
+                                                       ("--shell-completion", ("-sc", "--shell-completion")))
+             if arg.partition("=")[0] in flags or (mode == "--cfg" and arg in ("-cjob", "-chydra", "-call"))}
+    if len(modes) > 1:  # Hydra: a ValueError traceback
+        return (f"{' and '.join(sorted(modes))} together are not allowed: Hydra runs one of -m, --cfg, "
+                "--info and --shell-completion (to see a sweep job's config: kt-run --cfg job with "
+                "that job's overrides, without -m)")
+    for arg in args:  # a mistyped name (jobilb) or a plugin not installed (optuna): Hydra's dump
+        key, _, name = arg.partition("=")
+        if key in ("hydra/launcher", "hydra/sweeper") and name:
+            options = _hydra_group_options(key, tuple(str(d) for d in _config_dirs(args)[0]))
+            if options and name not in options:
+                return (f"{key}={name!r} is not allowed: valid {key.split('/')[1]}s here: "
+                        f"{', '.join(options)} (another needs its Hydra plugin installed)")
     submits = _multirun(args) and not any(  # not for help or the config (--cfg=job too)
         a.partition("=")[0] in _NO_SINGLE_JOB[2:] or a in ("-cjob", "-chydra", "-call") for a in args)
     for arg in args:

@@ -577,10 +577,18 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
     monkeypatch.setattr("shutil.which", lambda name: None)
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]).startswith(
         "hydra/launcher=submitit_slurm submits the sweep to SLURM, and this machine has no srun")
-    for args in (["hydra/launcher=submitit_slurm"], ["-m", "--cfg", "job", "hydra/launcher=submitit_slurm"],
-                 ["-m", "--cfg=job", "hydra/launcher=submitit_slurm"], ["-m", "-cjob", "hydra/launcher=submitit_slurm"],
-                 ["-m", "--help", "hydra/launcher=submitit_slurm"]):
+    for args in (["hydra/launcher=submitit_slurm"], ["-m", "--help", "hydra/launcher=submitit_slurm"],
+                 ["--cfg", "job", "hydra/launcher=submitit_slurm"]):
         assert cli._check_launcher(args) is None, args  # no sweep is submitted
+    for args in (["-m", "--cfg", "job"], ["-m", "--cfg=job"], ["-m", "-cjob"], ["--multirun", "-i"]):
+        # Hydra: "ValueError: Only one of --run, --multirun, --cfg, --info ..." as a traceback
+        assert " together are not allowed: Hydra runs one of -m, --cfg, --info" in cli._check_launcher(args), args
+    # A mistyped launcher or a sweeper whose plugin is not installed: Hydra's multi-line dump.
+    assert cli._check_launcher(["-m", "hydra/launcher=jobilb"]) == (
+        "hydra/launcher='jobilb' is not allowed: valid launchers here: basic, joblib, ray, submitit_local, "
+        "submitit_slurm (another needs its Hydra plugin installed)")
+    assert cli._check_launcher(["-m", "hydra/sweeper=optuna"]).startswith(
+        "hydra/sweeper='optuna' is not allowed: valid sweepers here: basic")
     monkeypatch.setattr("shutil.which", lambda name: f"/usr/bin/{name}")
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]) is None
     if importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None:
