@@ -965,10 +965,14 @@ def _check_jobs(args: list[str]) -> str | None:
     """One sentence if the joblib launcher is told to run a number of jobs at once that is not a
     non-zero integer (``KT_JOBS=0``, ``hydra.launcher.n_jobs=abc``); joblib and OmegaConf fail on
     it with a traceback after the sweep directory is made."""
-    if "hydra/launcher=joblib" not in args:
-        return None
     given = [("hydra.launcher.n_jobs", a.split("=", 1)[1]) for a in args
              if a.lstrip("+").startswith("hydra.launcher.n_jobs=")]
+    if given and not any(a.startswith("hydra/launcher=") for a in args) and not _config_dirs(args)[0]:
+        # the basic launcher (a preset of one's own may choose another): Hydra's dump otherwise
+        return (f"hydra.launcher.n_jobs={given[0][1]} is not allowed without hydra/launcher=joblib: "
+                "the basic launcher runs one job at a time (add hydra/launcher=joblib to run N at once)")
+    if "hydra/launcher=joblib" not in args:
+        return None
     if not given and "KT_JOBS" in os.environ:  # the default an override replaces
         given = [("KT_JOBS", os.environ["KT_JOBS"])]
     cores = os.cpu_count() or 1

@@ -639,6 +639,8 @@ def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is
     assert cli._check_jobs(joblib) is None and cli._check_jobs([*joblib, "hydra.launcher.n_jobs=-1"]) is None
     assert cli._check_jobs([*joblib, "hydra.launcher.n_jobs=abc"]).startswith(
         "hydra.launcher.n_jobs='abc' is not allowed: it must be how many jobs")
+    assert cli._check_jobs(["-m", "seed=0,1", "hydra.launcher.n_jobs=2"]).startswith(  # basic launcher
+        "hydra.launcher.n_jobs=2 is not allowed without hydra/launcher=joblib")
     monkeypatch.setenv("KT_JOBS", "2")
     assert cli._check_jobs(joblib) is None
     monkeypatch.setenv("KT_JOBS", "1000")  # hung a two-job sweep starting a thousand workers
