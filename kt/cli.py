@@ -241,11 +241,17 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     before = _BEFORE_RUN if _BEFORE_RUN.get("dir") == os.path.abspath(output_dir) else {}
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
     size = before.get("logs", {}).get(log_file.name)
-    if log_file.is_file() and size is None:
-        log_file.unlink()
-    elif log_file.is_file() and log_file.stat().st_size > size:  # only this run's lines go
-        os.truncate(log_file, size)
-    if (output_dir / RESULTS_NAME).exists():
+    results_there = (output_dir / RESULTS_NAME).exists()
+    if not log_file.is_file():
+        pass
+    elif size is not None:  # the log was there before kt-run: only this run's lines go
+        if log_file.stat().st_size > size:
+            os.truncate(log_file, size)
+    elif before or not results_there:  # made by this run (or the folder's state is unknown and
+        log_file.unlink()  # holds no results: a run that never started, as before)
+    # else: an unknown folder's state (hydra.run.dir=${...}) beside another run's results: that
+    # run's log may be the one there, so it stays whole.
+    if results_there:
         return
     if not before.get("record"):  # a record there before kt-run is someone's: left alone
         shutil.rmtree(output_dir / ".hydra", ignore_errors=True)
@@ -448,8 +454,11 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     seconds = time.perf_counter() - started
     broken = [row["time"] for row in rows if not all(math.isfinite(row[c]) for c in ("reaching_rate", "mean_error"))]
     if broken:  # kt-plot would skip the file, and a rerun never find it complete: write nothing
-        _fail(f"the run's evaluation at {broken[0]:g} s gave a reaching rate or mean error that is not a "
-              "number (an overflow in the model's arithmetic?); no results were written")
+        message = (f"the run's evaluation at {broken[0]:g} s gave a reaching rate or mean error that "
+                   "is not a number (an overflow in the model's arithmetic?); no results were written")
+        if not _in_sweep():
+            _log_to_file_only(f"kt-run: error: {message}")
+        _fail(message)
     with _folder_lock(output_dir):  # the check and the writes as one step
         _refuse_if_written_meanwhile(results, state_before)
         if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
@@ -581,7 +590,8 @@ def _check_overrides(args: list[str]) -> str | None:
         return sorted(set(config_options(group)).union(
             p.stem for folder in extra for p in (folder / group).glob("*.yaml")))
 
-    for override in overrides:
+    # Groups first: robot=nope is the mistake to name, not a key its option would have listed.
+    for override in sorted(overrides, key=lambda o: o.key_or_group not in CONFIG_GROUPS):
         key = override.key_or_group
         if ("/" in key and override.type.name == "CHANGE" and not override.is_sweep_override()
                 and override.value() is None):  # hydra/launcher=null: Hydra's traceback otherwise
@@ -591,7 +601,9 @@ def _check_overrides(args: list[str]) -> str | None:
                 and not override.is_sweep_override() and not str(override.value() or "").strip()):
             return (f"{key}='' is not allowed: an empty folder name writes into the current folder; "
                     f"give a path ({key}=. for the current folder)")
-        if override.type.name == "DEL" and not key.startswith("hydra") and override.package is None:
+        if (override.type.name == "DEL" and not key.startswith("hydra") and override.package is None
+                and not key.startswith(tuple(f"{m}." for m in _PARAMETER_MAPS))):  # a class's own
+            # keyword argument may go: the class's default then runs.
             # ~transfer ran the schema's defaults (lpa@180) without a word; ~schedule.duration
             # and ~transfer.threshold gave Hydra's multi-line errors (the latter a wrong one).
             return (f"{override.input_line} is not allowed: kt's groups and keys cannot be deleted "
@@ -724,7 +736,12 @@ def _check_config_files(args: list[str]) -> str | None:
     for folder in _config_dirs(args)[0]:
         if not folder.is_dir():  # Hydra: "Additional config directory not found", exit 1
             return f"--config-dir {folder} is not allowed: there is no such folder"
-        shadowed = _shadowed_file(folder, {path for path, *_ in _chosen_files(folder, args)})
+        chosen = {path for path, *_ in _chosen_files(folder, args)}
+        for arg in args:  # hydra/launcher=joblib chooses the folder's hydra/launcher/joblib.yaml too
+            group, _, name = arg.partition("=")
+            if group.startswith("hydra/") and name:
+                chosen.add(folder / group / f"{name}.yaml")
+        shadowed = _shadowed_file(folder, chosen)
         if shadowed:
             return shadowed
         for path, group, text, content, error in _chosen_files(folder, args):
@@ -961,6 +978,14 @@ def _check_single_preset(args: list[str]) -> str | None:
             f"condition=NAME (valid: {', '.join(map(str, conditions))})")
 
 
+def _usable_cores() -> int:
+    """The cores this process may run on (a container's or a SLURM allocation's, not the host's)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _check_jobs(args: list[str]) -> str | None:
     """One sentence if the joblib launcher is told to run a number of jobs at once that is not a
     non-zero integer (``KT_JOBS=0``, ``hydra.launcher.n_jobs=abc``); joblib and OmegaConf fail on
@@ -975,7 +1000,7 @@ def _check_jobs(args: list[str]) -> str | None:
         return None
     if not given and "KT_JOBS" in os.environ:  # the default an override replaces
         given = [("KT_JOBS", os.environ["KT_JOBS"])]
-    cores = os.cpu_count() or 1
+    cores = _usable_cores()
     most = 4 * cores  # KT_JOBS=1000 hung a two-job sweep starting its workers
     for name, value in given:
         try:
@@ -1025,7 +1050,8 @@ def _check_launcher(args: list[str]) -> str | None:
                 "that job's overrides, without -m)")
     for arg in args:  # a mistyped name (jobilb) or a plugin not installed (optuna): Hydra's dump
         key, _, name = arg.partition("=")
-        if key in ("hydra/launcher", "hydra/sweeper") and name:
+        if key in ("hydra/launcher", "hydra/sweeper") and name and not any(  # folders it cannot see
+                a.startswith(("--config-path", "-cp")) or "hydra.searchpath" in a for a in args):
             options = _hydra_group_options(key, tuple(str(d) for d in _config_dirs(args)[0]))
             if options and name not in options:
                 return (f"{key}={name!r} is not allowed: valid {key.split('/')[1]}s here: "

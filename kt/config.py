@@ -34,8 +34,8 @@ MAX_ANGLE = 1e4  # radians a joint limit may lie from zero (degrees typed as rad
 MAX_NOISE = 1000.0  # explorer.noise in joint ranges (above 1 already warned of): beyond, overflow
 MIN_CELL = 1e-6  # metres: the finest goal cell and test-point spacing (1e-300 overflowed a cast)
 MAX_RESTARTS = 100  # transfer.n_restarts of LPA's splitting
-MAX_WEIGHT = 1e6  # transfer.weight: 1e308 overflowed the weighted mean (NaN errors from the transfer on)
-MAX_EPOCHS = 1000  # transfer.mlp_epochs: passes over every sample at each training (1e6 ran on for minutes)
+MAX_WEIGHT = 1e100  # transfer.weight: 1e308 overflowed the weighted mean (NaN errors from the transfer on)
+MAX_EPOCHS = 100_000  # transfer.mlp_epochs: passes over every sample at each training (1e6 ran on for minutes)
 MAX_LINKS = 13  # the goal region and the test points come from a joint grid of at most
 # kt.robots.GRID_POINTS positions: 3 values per joint up to 13 joints, 2 (the limits alone) beyond
 
@@ -349,7 +349,7 @@ class TransferConfig:
         _positive("transfer.weight", self.weight)
         _check(self.weight <= MAX_WEIGHT, "transfer.weight", self.weight,
                f"it must be a positive number of at most {MAX_WEIGHT:g} (the transferred samples' "
-               "weight beside one's own, 1; larger overflows the weighted mean)")
+               "weight beside one's own, 1; near 1e308 the weighted mean overflows)")
         if self.weight_decay is not None:
             _positive("transfer.weight_decay", self.weight_decay)
         if self.forget_radius is not None:

@@ -234,7 +234,12 @@ def read_results(path) -> pd.DataFrame:
             "(truncated or edited file)"
         )
     seeds = frame["seed"]
-    odd = (seeds % 1 != 0) | (seeds < 0) | (seeds >= 2.0**63)  # kt-run's seeds: 0 <= seed < 2**63
+    # kt-run's seeds: whole numbers, 0 <= seed < 2**63 (an int64 column holds no more; as floats,
+    # 2**63 - 1 would round up to 2**63)
+    if pd.api.types.is_integer_dtype(seeds):  # int64, or uint64 for 2**63 and above: exact ints
+        odd = seeds.map(lambda seed: not 0 <= int(seed) < 2**63)
+    else:
+        odd = (seeds % 1 != 0) | (seeds < 0) | (seeds >= 2.0**63)
     if odd.any():
         bad = seeds[odd].iloc[0]
         raise ResultsError(f"{path}: column 'seed' holds {bad:g}, not a whole number kt-run could "

@@ -78,7 +78,8 @@ def _hydra_path_problem(path: str) -> str | None:
     try:
         value = OverridesParser.create().parse_overrides([f"hydra.sweep.dir={path}"])[0].value()
     except Exception:
-        return "Hydra's override grammar cannot read it as one folder name (it holds one of ~ # ! = { } [ ] ( ) ' \" & ; ^ < >)"
+        return ("Hydra's override grammar cannot read it unquoted as one folder name (characters "
+                "such as ~ # ! = ( ) [ ] { } quotes & ; ^ < >, or letters outside ASCII)")
     if value != path:
         return "Hydra reads it as something else than one folder name (a comma makes a sweep)"
     return None

@@ -492,6 +492,22 @@ def test_results_of_unknown_origin_are_never_overwritten(reruns):
     assert sorted(p.name for p in run_dirs["orphan"].iterdir()) == ["results.csv"]
 
 
+def test_a_refused_run_leaves_another_runs_log_whole(kt_run, tmp_path):
+    """A run refused over another run's results removed that run's kt-run.log whenever kt could
+    not see the folder's state before the run (a hydra.run.dir with ${...}), and appended its own
+    lines to a log it could see."""
+    for run_dir in (f"hydra.run.dir={tmp_path}/a${{oc.env:KT_TEST_DIR,x}}", f"hydra.run.dir={tmp_path}/b"):
+        done = kt_run(tmp_path, "transfer=none", *SMALL[:2], run_dir, env={"KT_TEST_DIR": "y"})
+        assert done.returncode == 0, done.stderr
+        folder = tmp_path / ("ay" if "oc.env" in run_dir else "b")
+        log = (folder / "kt-run.log").read_bytes()
+        assert log
+        for refused in (("schedule.duration=90",), ("transfer.weight=1e200",)):  # another config, a bad value
+            done = kt_run(tmp_path, "transfer=none", *SMALL[1:2], *refused, run_dir, env={"KT_TEST_DIR": "y"})
+            assert done.returncode == 2, done.stdout + done.stderr
+            assert (folder / "kt-run.log").read_bytes() == log, refused
+
+
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_a_run_that_finishes_meanwhile_is_not_overwritten(tmp_path, compose, monkeypatch):
     import kt.experiment
@@ -589,6 +605,7 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         "submitit_slurm (another needs its Hydra plugin installed)")
     assert cli._check_launcher(["-m", "hydra/sweeper=optuna"]).startswith(
         "hydra/sweeper='optuna' is not allowed: valid sweepers here: basic")
+    assert cli._check_launcher(["hydra.searchpath=[file:///elsewhere]", "hydra/launcher=mine"]) is None
     monkeypatch.setattr("shutil.which", lambda name: f"/usr/bin/{name}")
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_slurm"]) is None
     if importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None:
@@ -644,7 +661,7 @@ def test_a_job_count_joblib_cannot_use_fails_in_one_line_before_the_sweep_dir_is
     monkeypatch.setenv("KT_JOBS", "2")
     assert cli._check_jobs(joblib) is None
     monkeypatch.setenv("KT_JOBS", "1000")  # hung a two-job sweep starting a thousand workers
-    cores = os.cpu_count() or 1
+    cores = cli._usable_cores()
     assert cli._check_jobs(joblib) == (
         f"KT_JOBS='1000' is not allowed: it must be how many jobs the joblib launcher runs at once, an "
         f"integer from 1 to {4 * cores} (4 per core), or from -1 (one per core) to -{cores} (joblib's "
@@ -746,6 +763,13 @@ def test_a_shadowing_file_the_command_does_not_choose_does_not_mask_the_real_mis
     assert "has the name of kt's packaged" in _check_config_files([*given, "-m", "robot=three_link,two_link"])
     (tmp_path / "robot" / "typo.yaml").write_text(packaged.replace("name: two_link", "name: typo"))
     assert _check_config_files([*given, "robot=typo"]) is None
+    # An edited copy of a packaged launcher is never used either, where the command chooses it.
+    (tmp_path / "hydra" / "launcher").mkdir(parents=True)
+    (tmp_path / "hydra" / "launcher" / "joblib.yaml").write_text(
+        (files("kt.conf") / "hydra" / "launcher" / "joblib.yaml").read_text() + "verbose: 10\n")
+    assert "has the name of kt's packaged hydra/launcher/joblib.yaml" in _check_config_files(
+        [*given, "robot=typo", "-m", "hydra/launcher=joblib"])
+    assert _check_config_files([*given, "robot=typo", "-m", "seed=0,1"]) is None
 
 
 def test_a_config_dir_of_ones_own_keeps_the_one_line_checks(tmp_path):
@@ -1055,7 +1079,9 @@ def test_plain_parameter_overrides_pass_where_a_preset_lists_the_key_and_glob_sw
     for deleted in ("~transfer", "~schedule.duration", "~transfer.threshold=0.01", "~seed"):
         assert cli._check_overrides([deleted]).startswith(
             f"{deleted} is not allowed: kt's groups and keys cannot be deleted"), deleted
+    assert cli._check_overrides(["--config-dir", folder, "transfer=mine", "~transfer.map_params.ridge"]) is None
     assert cli._check_overrides(["hydra.run.dir=''"]).startswith("hydra.run.dir='' is not allowed")
+    assert cli._check_overrides(["hydra.run.dir= "]).startswith("hydra.run.dir='' is not allowed")
     assert cli._check_overrides(["-m", "hydra.sweep.dir=", "seed=0,1"]).startswith("hydra.sweep.dir=''")
     assert cli._check_overrides(["hydra.run.dir=."]) is None
     assert "explorer.k is no group" in cli._check_overrides(["-m", "explorer.k=glob(*)"])

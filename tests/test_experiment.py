@@ -607,6 +607,7 @@ def test_a_coarse_evaluation_grid_and_a_huge_noise_are_named_in_warnings(setting
     assert said[1].startswith("explorer.noise=3 is a standard deviation of 3 joint ranges")
     caplog.clear()
     with caplog.at_level("WARNING", logger="kt"):  # an impossible schedule ran unremarked
+        run(settings_for(*SMALL, "schedule.eval_every=60"))  # the end alone, as asked: no warning
         rows = run(settings_for(*SMALL, "schedule.eval_every=100"))
     assert [r["time"] for r in rows] == [0.0, 60.0]
     assert [r.getMessage() for r in caplog.records if not r.getMessage().startswith("domain map")] == [

@@ -70,11 +70,25 @@ def test_a_kernel_cached_from_other_sources_is_not_loaded(tmp_path):
     assert run("import kt.numba_cache as c; print(c.sources_digest())") != early_digest
 
 
-def test_the_stamp_is_the_files_and_the_sources_digest():
-    import kt.kdtree as k
+def test_every_kernel_of_kt_is_stamped_with_the_sources_digest():
+    """A kernel made before the stamp was installed (kt.robots is imported before kt.kdtree)
+    would be checked against its own file alone."""
+    import importlib
 
-    stamp = k.insert._cache._cache_file._source_stamp
-    assert isinstance(stamp, tuple) and stamp[1] == numba_cache.sources_digest()
+    from numba.core.registry import CPUDispatcher
+
+    kernels = [value for name in ("robots", "kdtree", "models", "evaluate", "explore")
+               for value in vars(importlib.import_module(f"kt.{name}")).values()
+               if isinstance(value, CPUDispatcher) and value.__module__ == f"kt.{name}"]
+    assert len(kernels) > 20 and {k.__module__ for k in kernels} >= {"kt.robots", "kt.explore"}
+    for kernel in kernels:
+        stamp = kernel._cache._cache_file._source_stamp
+        assert isinstance(stamp, tuple) and stamp[1] == numba_cache.sources_digest(), kernel
+    # kt.config imports kt.robots before any kernel module: its kernel must be stamped too.
+    code = ("import kt.robots as r; s = r.planar_forward_one._cache._cache_file._source_stamp; "
+            "print(isinstance(s, tuple))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stdout.split() == ["True"], done.stderr
 
 
 def test_a_file_system_without_locks_still_caches(tmp_path, monkeypatch):

@@ -466,7 +466,18 @@ def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     path.write_text(header + ",".join(half) + "".join(rest))
     with pytest.raises(ResultsError, match=r"column 'seed' holds 0.5, not a whole number"):
         read_results(path)
-    path.write_text(header + first + first + "".join(rest))
+    for seed, ok in (("9223372036854775807", True), ("9223372036854775808", False)):
+        half[seed_at] = seed  # kt-run runs seeds up to 2**63 - 1
+        path.write_text(header + ",".join(half) + "".join(rest))
+        if ok:
+            assert read_results(path)["seed"].iloc[0] == 2**63 - 1
+        else:
+            with pytest.raises(ResultsError, match=rf"column 'seed' holds .*, not a whole number"):
+                read_results(path)
+    rate_at = header.split(",").index("reaching_rate")
+    other = first.split(",")
+    other[rate_at] = "0.75"  # the same label, seed and time with another rate
+    path.write_text(header + first + ",".join(other) + "".join(rest))
     with pytest.raises(ResultsError, match=r"1 row\(s\) repeat the label, seed and time of another row"):
         read_results(path)
     # A row without a mean error names that column, not four others.
@@ -1131,8 +1142,8 @@ def test_a_threshold_within_two_paired_se_of_the_best_is_tied_with_it(tmp_path):
     assert "at 960 s: 0.01 m (0.454; tied with 0.005 m; 0.005 m -0.001 ± 0.001 s.e. (n=4))" in \
         checked["l"].measured, checked["l"]
     assert checked["l"].verdict == report.REPRODUCED
-    # Further apart than 2 s.e. (0.002 ± 0.001): no tie, and 0.005 m is not the best.
-    write_condition(tmp_path, "fig5", "lpa@900 thr=0.005", rate(0.248, 0.001), threshold=0.005,
+    # Further apart than 2 s.e. (0.002 ± 0.0008, 2.5 s.e.): no tie, and 0.005 m is not the best.
+    write_condition(tmp_path, "fig5", "lpa@900 thr=0.005", rate(0.248, 0.0014), threshold=0.005,
                     reuse=report.PAPER_REUSE[0.005], **common)
     checked = claims(load_all([tmp_path]))
     assert "tied" not in checked["l"].measured and checked["l"].verdict == report.NOT_REPRODUCED

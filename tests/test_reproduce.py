@@ -67,7 +67,7 @@ def test_ctrl_c_stops_the_running_presets(reproduce, monkeypatch):
 
 @pytest.mark.parametrize("out, said", [("/tmp/x/${now:%H}", "Hydra resolves as an interpolation"),
                                        ("/tmp/a,b", "a comma makes a sweep"),
-                                       ("/tmp/it's", "cannot read it as one folder name")])
+                                       ("/tmp/it's", "cannot read it unquoted as one folder name")])
 def test_an_out_hydra_would_read_as_something_else_is_refused_before_any_run(reproduce, out, said, capsys):
     """--out '/tmp/x/${now:%H}' ran every job in /tmp/x/02/runs, then kt-plot found no results."""
     with pytest.raises(SystemExit) as exit:
