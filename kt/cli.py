@@ -264,12 +264,15 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
             break
 
 
-def _log_to_file_only(message: str) -> None:
-    """``message`` as an ERROR line of the run's log file (kt-run.log), not of the console."""
-    record = log.makeRecord(log.name, logging.ERROR, __file__, 0, message, None, None)
-    for handler in logging.getLogger().handlers:
-        if isinstance(handler, logging.FileHandler):
-            handler.handle(record)
+def _fail_started_run(message: str) -> None:
+    """``_fail`` for a run that started: a single run's log (kt-run.log) ends with the sentence
+    too, as an ERROR line (the console has it from ``_fail``; a sweep's job log from Hydra)."""
+    if not _in_sweep():
+        record = log.makeRecord(log.name, logging.ERROR, __file__, 0, f"kt-run: error: {message}", None, None)
+        for handler in logging.getLogger().handlers:
+            if isinstance(handler, logging.FileHandler):
+                handler.handle(record)
+    _fail(message)
 
 
 def _save_record(cfg: DictConfig, output_dir: Path) -> None:
@@ -445,20 +448,16 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     try:
         rows = run(settings, progress=update)
     except ConfigError as error:  # found only while running: a class of one's own misbehaving
-        if not _in_sweep():  # a sweep's job log gets it from Hydra; the console from _fail
-            _log_to_file_only(f"kt-run: error: {error}")
-        _fail(str(error))  # the run started: its log (and the fit's warnings) stay
+        _fail_started_run(str(error))  # its log (and the fit's warnings) stay
     finally:
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - started
     broken = [row["time"] for row in rows if not all(math.isfinite(row[c]) for c in ("reaching_rate", "mean_error"))]
     if broken:  # kt-plot would skip the file, and a rerun never find it complete: write nothing
-        message = (f"the run's evaluation at {broken[0]:g} s gave a reaching rate or mean error that "
-                   "is not a number (an overflow in the model's arithmetic?); no results were written")
-        if not _in_sweep():
-            _log_to_file_only(f"kt-run: error: {message}")
-        _fail(message)
+        _fail_started_run(f"the run's evaluation at {broken[0]:g} s gave a reaching rate or mean error "
+                          "that is not a number (an overflow in the model's arithmetic?); no results "
+                          "were written")
     with _folder_lock(output_dir):  # the check and the writes as one step
         _refuse_if_written_meanwhile(results, state_before)
         if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
@@ -563,10 +562,11 @@ def _check_overrides(args: list[str]) -> str | None:
     (``robot=nope``) as a multi-line dump before any job runs. This checks the ``key=value``
     overrides against the schema and the packaged groups (and those of ``--config-dir DIR``)
     first; what it cannot judge (range sweeps' values, ``hydra.*``, another primary config,
-    ``hydra.searchpath``) is left to Hydra; a ``~`` deletion of kt's keys or groups is refused. A key the schema does not have
+    ``hydra.searchpath``) is left to Hydra. A key the schema does not have
     (``schedule.durations=500``, ``+transfer.treshold=0.01``) is refused here: Hydra would print a
-    traceback for the first and silently add the second, which kt never reads. So is a sweep
-    without ``-m`` (``transfer=pa,lpa``), which Hydra answers with a multi-line message.
+    traceback for the first and silently add the second, which kt never reads. So are a sweep
+    without ``-m`` (``transfer=pa,lpa``), which Hydra answers with a multi-line message, a ``~``
+    deletion of kt's keys or groups, and an empty run or sweep folder.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
@@ -987,9 +987,10 @@ def _usable_cores() -> int:
 
 
 def _check_jobs(args: list[str]) -> str | None:
-    """One sentence if the joblib launcher is told to run a number of jobs at once that is not a
-    non-zero integer (``KT_JOBS=0``, ``hydra.launcher.n_jobs=abc``); joblib and OmegaConf fail on
-    it with a traceback after the sweep directory is made."""
+    """One sentence if the joblib launcher is told to run a number of jobs at once it cannot use
+    (``KT_JOBS=0``, ``hydra.launcher.n_jobs=abc``: joblib and OmegaConf fail with a traceback after
+    the sweep directory is made; ``KT_JOBS=1000``: the sweep hangs starting its workers), or the
+    basic launcher is given ``hydra.launcher.n_jobs``."""
     given = [("hydra.launcher.n_jobs", a.split("=", 1)[1]) for a in args
              if a.lstrip("+").startswith("hydra.launcher.n_jobs=")]
     if given and not any(a.startswith("hydra/launcher=") for a in args) and not _config_dirs(args)[0]:
@@ -1033,21 +1034,30 @@ def _hydra_group_options(group: str, config_dirs: tuple[str, ...]) -> list[str]:
         return []
 
 
+_MODES = {"-m": "-m", "--multirun": "-m", "-c": "--cfg", "--cfg": "--cfg", "-cjob": "--cfg",
+          "-chydra": "--cfg", "-call": "--cfg", "-i": "--info", "--info": "--info",
+          "-sc": "--shell-completion", "--shell-completion": "--shell-completion"}
+
+
+def _check_modes(args: list[str]) -> str | None:
+    """One sentence for two of Hydra's modes at once (``-m --cfg job``): Hydra raises a ValueError
+    with a traceback."""
+    modes = {_MODES[arg.partition("=")[0]] for arg in args if arg.partition("=")[0] in _MODES}
+    if len(modes) > 1:
+        return (f"{' and '.join(sorted(modes))} together are not allowed: Hydra runs one of -m, --cfg, "
+                "--info and --shell-completion (to see a sweep job's config: kt-run --cfg job with "
+                "that job's overrides, without -m)")
+    return None
+
+
 def _check_launcher(args: list[str]) -> str | None:
-    """One sentence if ``hydra/launcher=NAME`` names a packaged launcher whose plugin is not
-    installed; Hydra would fail on it with a traceback."""
+    """One sentence if ``hydra/launcher=NAME`` (or ``hydra/sweeper=``) names a config Hydra does
+    not have, or a packaged launcher whose plugin is not installed or that cannot submit from this
+    machine; Hydra would fail on each with a dump or a traceback."""
     import importlib
     import shutil
     from importlib.resources import files
 
-    modes = {mode for arg in args for mode, flags in (("-m", ("-m", "--multirun")), ("--cfg", ("-c", "--cfg")),
-                                                       ("--info", ("-i", "--info")),
-                                                       ("--shell-completion", ("-sc", "--shell-completion")))
-             if arg.partition("=")[0] in flags or (mode == "--cfg" and arg in ("-cjob", "-chydra", "-call"))}
-    if len(modes) > 1:  # Hydra: a ValueError traceback
-        return (f"{' and '.join(sorted(modes))} together are not allowed: Hydra runs one of -m, --cfg, "
-                "--info and --shell-completion (to see a sweep job's config: kt-run --cfg job with "
-                "that job's overrides, without -m)")
     for arg in args:  # a mistyped name (jobilb) or a plugin not installed (optuna): Hydra's dump
         key, _, name = arg.partition("=")
         if key in ("hydra/launcher", "hydra/sweeper") and name and not any(  # folders it cannot see
@@ -1082,9 +1092,9 @@ def _check_launcher(args: list[str]) -> str | None:
 def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
-    message = (_check_config_files(args) or _check_overrides(args) or _check_launcher(args)
-               or _check_jobs(args) or _check_threads(args) or _check_output_dir(args)
-               or _check_single_preset(args))
+    message = (_check_config_files(args) or _check_overrides(args) or _check_modes(args)
+               or _check_launcher(args) or _check_jobs(args) or _check_threads(args)
+               or _check_output_dir(args) or _check_single_preset(args))
     if message:
         _fail(message)
     try:

@@ -598,7 +598,7 @@ def test_a_launcher_whose_plugin_is_missing_fails_in_one_line(kt_run, tmp_path, 
         assert cli._check_launcher(args) is None, args  # no sweep is submitted
     for args in (["-m", "--cfg", "job"], ["-m", "--cfg=job"], ["-m", "-cjob"], ["--multirun", "-i"]):
         # Hydra: "ValueError: Only one of --run, --multirun, --cfg, --info ..." as a traceback
-        assert " together are not allowed: Hydra runs one of -m, --cfg, --info" in cli._check_launcher(args), args
+        assert " together are not allowed: Hydra runs one of -m, --cfg, --info" in cli._check_modes(args), args
     # A mistyped launcher or a sweeper whose plugin is not installed: Hydra's multi-line dump.
     assert cli._check_launcher(["-m", "hydra/launcher=jobilb"]) == (
         "hydra/launcher='jobilb' is not allowed: valid launchers here: basic, joblib, ray, submitit_local, "
