@@ -672,15 +672,20 @@ def _paired(frame, experiment, label, time, reference=REFERENCE) -> Paired:
     return found
 
 
-def _lift(frame, experiment, label, at=None) -> Paired:
-    """Paired ``label - scratch`` at the first evaluation at or after the transfer."""
+def _first_after_transfer(frame, experiment, label, at=None) -> float:
+    """The first evaluation of ``label`` at or after its transfer (or ``at``), in seconds."""
     at = transfer_time(frame, experiment, label) if at is None else at
     if at is None:
         raise _Missing(f"{experiment}: {label} has no transfer time")
     when = time_at_or_after(_select(frame, experiment, label=label)["time"].unique(), at)
     if when is None:
         raise _Missing(f"{experiment}: {label} has no evaluation after its transfer at {at:g} s")
-    return _paired(frame, experiment, label, when)
+    return when
+
+
+def _lift(frame, experiment, label, at=None) -> Paired:
+    """Paired ``label - scratch`` at the first evaluation at or after the transfer."""
+    return _paired(frame, experiment, label, _first_after_transfer(frame, experiment, label, at))
 
 
 def _final(frame, experiment, label, reference=REFERENCE) -> Paired:
@@ -915,14 +920,7 @@ def _fmt_groups(found: dict) -> str:
 
 
 def _claim_large_lift_less(frame):
-    def first_after(label):
-        at = transfer_time(frame, "fig5", label)
-        when = None if at is None else time_at_or_after(_select(frame, "fig5", label=label)["time"].unique(), at)
-        if when is None:
-            raise _Missing(f"fig5: {label} has no evaluation at or after its transfer")
-        return when
-
-    found = _group_differences(frame, first_after)
+    found = _group_differences(frame, lambda label: _first_after_transfer(frame, "fig5", label))
     return "lift, " + _fmt_groups(found), all(p.mean < 0 for p in found.values())
 
 
