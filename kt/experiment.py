@@ -209,11 +209,11 @@ def map_source_data(pair: RobotPair, model: NearestNeighbourInverse, settings: S
 def _own_map_call(cfg, what: str, call):
     """``call()``; for a map of one's own (``transfer.map_class``) an exception in it is one
     sentence naming the class, the call and the user's line, not a traceback."""
-    if cfg.map_class is None:
-        return call()
     try:
         return call()
     except Exception as error:
+        if cfg.map_class is None:  # kt's own maps: a bug of kt's, with its traceback
+            raise
         raise ConfigError(f"transfer.map_class={cfg.map_class}: {what} failed: {failure(error)}") from None
 
 
