@@ -192,7 +192,7 @@ def read_results(path) -> pd.DataFrame:
     if not record and (path.parent / META_NAME).exists():  # else the checks below are off
         raise ResultsError(f"{path}: the {META_NAME} beside it is not the record kt-run writes "
                            "(not valid JSON, or not an object), so the file cannot be checked "
-                           "against it; rerun the job, or remove both files")
+                           "against it; move both files away to run the job again")
     try:
         # In the text columns only an empty cell is missing: a run labelled NA, nan or None keeps
         # its label (pandas reads those words as missing by default, and the file then looked
