@@ -8,7 +8,8 @@ again after an interruption finishes the rest (delete OUT/runs to start over).
 
 How the CPUs are used: up to ``--jobs`` presets run at once, each in one kt-run of its own, the
 longest first; a preset's jobs run in that process (Hydra's basic launcher), or on the joblib
-launcher with ``--jobs // presets at once`` workers when there are more CPUs than presets. Most of
+launcher with ``--jobs // presets at once`` workers when that is more than one (``--jobs`` at
+least twice the presets it runs). Most of
 a preset's jobs compute for less than 0.1 s, so a joblib pool per preset (its start-up, each
 worker's imports, the pickling of every job) cost more than it gave on 2 CPUs; one process per
 preset also lets every job of a preset reuse the seed's memoised domain-map fit.
