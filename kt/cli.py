@@ -242,15 +242,13 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
     size = before.get("logs", {}).get(log_file.name)
     results_there = (output_dir / RESULTS_NAME).exists()
-    if not log_file.is_file():
-        pass
-    elif size is not None:  # the log was there before kt-run: only this run's lines go
-        if log_file.stat().st_size > size:
-            os.truncate(log_file, size)
-    elif before or not results_there:  # made by this run (or the folder's state is unknown and
-        log_file.unlink()  # holds no results: a run that never started, as before)
-    # else: an unknown folder's state (hydra.run.dir=${...}) beside another run's results: that
-    # run's log may be the one there, so it stays whole.
+    # A log there before kt-run loses only this run's lines; one this run made goes (also where
+    # the folder's state is unknown and it holds no results: a run that never started). With an
+    # unknown state (hydra.run.dir=${...}) beside another run's results, that run's log stays whole.
+    if log_file.is_file() and size is not None and log_file.stat().st_size > size:
+        os.truncate(log_file, size)
+    elif log_file.is_file() and size is None and (before or not results_there):
+        log_file.unlink()
     if results_there:
         return
     if not before.get("record"):  # a record there before kt-run is someone's: left alone

@@ -1,7 +1,8 @@
-"""numba's on-disk cache of kt's kernels, made safe for kt's use: ``import kt`` stamps kt's cache
-entries with a hash of all of kt's sources (``prepare``) and ``kt.kdtree``, through which every
-kernel is called, locks the index (``lock_index``; kt-plot, which compiles nothing, does not
-import numba).
+"""numba's on-disk cache of kt's kernels, made safe for kt's use: ``import kt`` takes a hash of all
+of kt's sources (``prepare``), and every module of kt's with kernels (kt/robots.py, kt/kdtree.py,
+and those importing them) calls ``lock_index`` before it makes them, which stamps their cache
+entries with that hash and locks numba's index (kt-plot, which compiles nothing, does not import
+numba).
 
 Two gaps, both in numba's cache as of 0.68:
 
@@ -85,10 +86,10 @@ def stamp_with_sources() -> bool:
         from numba.core.caching import _SourceFileBackedLocatorMixin as Locator
     except ImportError:
         return False
-    if getattr(Locator.get_source_stamp, "_kt_stamped", False):
-        return True
     if not callable(getattr(Locator, "get_source_stamp", None)):
         return False
+    if getattr(Locator.get_source_stamp, "_kt_stamped", False):
+        return True
     original, digest, here = Locator.get_source_stamp, sources_digest(), HERE.resolve()
 
     def get_source_stamp(self):
