@@ -12,6 +12,7 @@ import json
 import logging
 import math
 import os
+import re
 import shlex
 import shutil
 import sys
@@ -652,11 +653,21 @@ def _check_overrides(args: list[str]) -> str | None:
                     return f"{key}={value!r} is not allowed: valid {key} configs: {', '.join(options)}"
                 continue
             try:
-                OmegaConf.update(schema.copy(), key, value, merge=True)
+                updated = schema.copy()
+                OmegaConf.update(updated, key, value, merge=True)
             except ValidationError as error:
                 return f"{key}={value!r} is not allowed: {str(error).splitlines()[0]}"
             except (ConfigKeyError, ConfigAttributeError):
                 continue  # inside a free mapping (conditions.*): Hydra decides
+            written = override.input_line.partition("=")[2]
+            made = OmegaConf.select(updated, key)
+            if (isinstance(value, (bool, int, float)) and isinstance(made, str)
+                    and made not in re.split(r"[\s,\[\]()]+", written)):
+                # label=1e3 named the curve "1000.0": Hydra reads a number, the schema turns it to text
+                return (f"{override.input_line} is not allowed: {key} is text, and Hydra reads {value!r} "
+                        f"there as a {type(value).__name__}, which would become {made!r}; quote "
+                        + (f"each value: {key}=\"'a','b'\"" if override.is_sweep_override()
+                           else f"it: {key}=\"'{written}'\""))
     return None
 
 

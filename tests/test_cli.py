@@ -1103,3 +1103,16 @@ def test_the_digest_of_a_re_exported_class_follows_the_file_that_defines_it(tmp_
     (tmp_path / "reexporting" / "models.py").write_text("class Affine:\n    pass  # edited\n")
     module_digest.cache_clear()
     assert before is not None and module_digest("reexporting.Affine") != before
+
+
+def test_a_number_where_text_is_meant_is_refused_unless_it_reads_back_the_same():
+    """label=1e3 named the curve "1000.0" (Hydra reads a float, the schema makes it text)."""
+    from kt import cli
+
+    assert cli._check_overrides(["label=1e3"]) == (
+        "label=1e3 is not allowed: label is text, and Hydra reads 1000.0 there as a float, which "
+        "would become '1000.0'; quote it: label=\"'1e3'\"")
+    assert "there as a bool" in cli._check_overrides(["label=true"])
+    assert "quote each value" in cli._check_overrides(["-m", "label=1e3,b"])
+    for same in (["label=5"], ["label=0.5"], ["label='1e3'"], ["-m", "label=0.5,b"], ["transfer.filter=none"]):
+        assert cli._check_overrides(same) is None, same
