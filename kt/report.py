@@ -202,7 +202,8 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
                 for p in parsed.values():
                     p.setdefault(key, default)
         # A class's parameters are recorded one key each, and none for {}: a run of the class
-        # without a parameter another run of it sets has it unset (null), not unknown.
+        # without a parameter another run of it sets ran the class's default (shown "default"),
+        # which is neither unknown nor a parameter set to null.
         for prefix, owner in PARAMETER_KEYS:
             names = {}  # per class: the parameters some run of it sets
             for p in parsed.values():
@@ -210,7 +211,7 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
             for p in parsed.values():
                 if p.get(owner) is not None:
                     for name in names[p[owner]]:
-                        p.setdefault(name, None)
+                        p.setdefault(name, _CLASS_DEFAULT)
         # A key some files lack (an option that does nothing there, a field another kt version
         # did not have) is compared among the files that recorded it: box-goal runs record no
         # goal_cell, and workspace runs with two cells beside them are two configurations.
@@ -278,8 +279,13 @@ def _lengths_line_up(frame, parsed: dict) -> bool:
     return True
 
 
+_CLASS_DEFAULT = "\x00default"  # a class's parameter no config of the run set (no YAML value is this)
+
+
 def _setting(value) -> str:
     """A value as a label shows it: short, but never two values alike (0.1234567 is not 0.123457)."""
+    if value == _CLASS_DEFAULT:
+        return "default"
     if isinstance(value, float):
         return f"{value:g}" if float(f"{value:g}") == value else repr(value)
     if isinstance(value, str):

@@ -1294,16 +1294,19 @@ def test_a_file_where_the_figures_folder_goes_is_refused_up_front(tmp_path):
 
 def test_a_class_run_without_a_parameter_is_apart_from_one_with_it(tmp_path):
     """model_params {} records no key, so beside {ridge: 10} the key was compared among the one
-    file that had it and both runs were one curve (a diff review)."""
-    for name, params in (("plain", {}), ("ridged", {"explorer.model_params.ridge": 10.0})):
+    file that had it and both runs were one curve (a diff review). The run without it ran the
+    class's default, which its label says (it read ridge=null, as if set to None)."""
+    for name, params in (("plain", {}), ("ridged", {"explorer.model_params.ridge": 10.0}),
+                         ("none", {"explorer.model_params.ridge": None})):
         write_condition(tmp_path / name, "custom", "scratch", scratch_rate, seeds=range(2))
         for results in (tmp_path / name).rglob("results.csv"):
             rows = load_all([results])
             write_results(results.parent, rows.drop(columns=["source_file", "settings"]).to_dict("records"),
                           config_hash="test", meta={"settings": {"explorer.model_class": "m.A", **params}})
     frame, _ = report.prepare(load_all([tmp_path]))
-    assert set(frame["label"]) == {"scratch explorer.model_params.ridge=null",
-                                   "scratch explorer.model_params.ridge=10"}
+    assert set(frame["label"]) == {"scratch explorer.model_params.ridge=default",
+                                   "scratch explorer.model_params.ridge=10",
+                                   "scratch explorer.model_params.ridge=null"}
     # Another class without the parameter is not given it (a review): it differs by its class.
     write_condition(tmp_path / "other", "custom", "scratch", scratch_rate, seeds=range(2))
     for results in (tmp_path / "other").rglob("results.csv"):
