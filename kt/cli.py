@@ -614,6 +614,11 @@ def _check_overrides(args: list[str]) -> str | None:
             return (f"{override.input_line} sweeps over several values, which needs -m (kt-run -m "
                     f"{shlex.quote(override.input_line)} ...: one job per value); a list value is "
                     f"written key=[a,b]")
+        if (key.split(".")[0] == "conditions" and override.type.name == "CHANGE" and not extra
+                and "experiment" not in _chosen_options(args)):  # Hydra: "Key 'x' is not in struct"
+            return (f"{override.input_line} is not allowed: conditions holds a preset's named "
+                    "conditions, and no preset is chosen; choose one with experiment=NAME "
+                    "condition=NAME, or set the keys themselves (transfer=pa schedule.transfer_at=60)")
         if key not in CONFIG_GROUPS:
             unknown = _unknown_key(schema, key)
             if unknown:
@@ -1075,6 +1080,15 @@ def _check_launcher(args: list[str]) -> str | None:
             if options and name not in options:
                 return (f"{key}={name!r} is not allowed: valid {key.split('/')[1]}s here: "
                         f"{', '.join(options)} (another needs its Hydra plugin installed)")
+        if key == "hydra/launcher" and not _config_dirs(args)[0]:  # kt's own file, every key listed
+            path = files("kt.conf") / "hydra" / "launcher" / f"{name}.yaml"
+            keys = [line.split(":", 1)[0] for line in path.read_text().splitlines()
+                    if ":" in line and line[:1].isalpha()] if path.is_file() else []
+            for other in args:  # hydra.launcher.n_job=2: Hydra's "not in JobLibLauncherConf" dump
+                setting = other.partition("=")[0]
+                if keys and setting.startswith("hydra.launcher.") and setting.split(".")[2] not in keys:
+                    return (f"{other} is not allowed: the {name} launcher has no key "
+                            f"{setting.split('.')[2]} (its keys: {', '.join(k for k in keys if k != '_target_')})")
     submits = _multirun(args) and not any(  # not for help or the config (--cfg=job too)
         a.partition("=")[0] in _NO_SINGLE_JOB[2:] or a in ("-cjob", "-chydra", "-call") for a in args)
     for arg in args:

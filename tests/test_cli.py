@@ -1116,3 +1116,17 @@ def test_a_number_where_text_is_meant_is_refused_unless_it_reads_back_the_same()
     assert "quote each value" in cli._check_overrides(["-m", "label=1e3,b"])
     for same in (["label=5"], ["label=0.5"], ["label='1e3'"], ["-m", "label=0.5,b"], ["transfer.filter=none"]):
         assert cli._check_overrides(same) is None, same
+
+
+def test_a_launcher_key_kt_s_file_lacks_and_conditions_without_a_preset_are_one_sentence():
+    """hydra.launcher.n_job=2 and conditions.x=1 gave Hydra's multi-line "not in struct" dumps."""
+    from kt import cli
+
+    assert cli._check_launcher(["-m", "hydra/launcher=joblib", "hydra.launcher.n_job=2"]).startswith(
+        "hydra.launcher.n_job=2 is not allowed: the joblib launcher has no key n_job (its keys: n_jobs, ")
+    for fine in (["hydra.launcher.n_jobs=2"], ["hydra.launcher.verbose=1"], ["+hydra.launcher.extra=1"]):
+        assert cli._check_launcher(["-m", "hydra/launcher=joblib", *fine]) is None, fine
+    assert cli._check_launcher(["-m", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=3"]) is None
+    assert cli._check_overrides(["conditions.x=1"]).startswith(
+        "conditions.x=1 is not allowed: conditions holds a preset's named conditions, and no preset is chosen")
+    assert cli._check_overrides(["experiment=fig3a", "conditions.pa@60.seed=1"]) is None
