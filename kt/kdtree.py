@@ -27,7 +27,10 @@ compiled function: ``tree = (coords, bxy, bid, nodes, split, state, axes)``.
   dimension): ``[cos, sin, u_lo, w_lo, u_hi, w_hi]`` with ``u = cos x + sin y`` and
   ``w = cos y - sin x``, its axes the principal axes of the node's first points (fixed when the
   node is made; later points only widen it).
-- ``state`` (6,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth, n_blocks, free_block]``.
+- ``state`` (7,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth, n_blocks, free_block,
+  free_nodes]``: ``n_nodes`` and ``n_blocks`` count the rows ever used; a rebuilt subtree's nodes
+  go on a free list of pairs (a node's children are always rows ``left, left + 1``) linked through
+  ``head``, its blocks on the free list of blocks.
 - ``axes``: the tuple ``(0, ..., dim - 1)``. Its length is part of the tree's type, so every
   kernel compiles for its dimension and the loops over coordinates unroll (faster than reading
   the dimension from an array's shape; a dispatch on the dimension inside ``knn`` was slower).
@@ -61,7 +64,7 @@ lock_index()  # before any kernel is compiled or loaded (kt/numba_cache.py says 
 # walk; on the bench's step sweep 24 to 48 time alike at 10^6 samples and 12 is slower.
 LEAF_SIZE = 32
 STACK_SIZE = 256
-N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH, N_BLOCKS, FREE = 0, 1, 2, 3, 4, 5
+N_POINTS, N_NODES, MAX_DEPTH, REBUILD_DEPTH, N_BLOCKS, FREE, FREE_NODES = 0, 1, 2, 3, 4, 5, 6
 DIM, LEFT, RIGHT, HEAD, COUNT, TAIL, FLAGS = 0, 1, 2, 3, 4, 5, 6
 SAME, UNSORTED = 1, 2
 NEXT = LEAF_SIZE  # column of ``bid`` that links blocks
@@ -90,7 +93,7 @@ def new_tree(capacity: int, dim: int):
     bxy = np.zeros((blocks, LEAF_SIZE, dim))
     bid = np.zeros((blocks, LEAF_SIZE + 1), dtype=np.int32)
     nodes, split = _node_rows(node_capacity, dim)
-    state = np.array([0, 1, 0, 48, 0, -1], dtype=np.int64)
+    state = np.array([0, 1, 0, 48, 0, -1, -1], dtype=np.int64)
     _new_leaf(nodes, split, 0, dim)
     return coords, bxy, bid, nodes, split, state, tuple(range(dim))
 
@@ -300,6 +303,23 @@ def _take_block(bid, state):
 
 
 @njit(cache=True, inline="always")
+def _take_nodes(nodes, state):
+    """Two free node rows ``left, left + 1`` (a pair a rebuilt subtree left, else new rows);
+    the caller has checked that there is room (``_room_for_nodes``)."""
+    pair = state[FREE_NODES]
+    if pair != -1:
+        state[FREE_NODES] = nodes[pair, HEAD]
+        return pair
+    state[N_NODES] += 2
+    return state[N_NODES] - 2
+
+
+@njit(cache=True, inline="always")
+def _room_for_nodes(nodes, state):
+    return state[FREE_NODES] != -1 or state[N_NODES] + 2 <= nodes.shape[0]
+
+
+@njit(cache=True, inline="always")
 def _new_leaf(nodes, split, node, dim):
     nodes[node, DIM] = -1
     nodes[node, LEFT] = -1
@@ -356,7 +376,7 @@ def _append(bxy, bid, nodes, split, state, node, point, points, row, dim):
 def _split_leaf(bxy, bid, nodes, split, state, node):
     """Split a full leaf at the median of its widest dimension; give up on duplicate points."""
     count = nodes[node, COUNT]
-    if state[N_NODES] + 2 > nodes.shape[0]:
+    if not _room_for_nodes(nodes, state):
         return  # out of node space: the caller grows the arrays and the next insert splits
     dim = bxy.shape[2]
     members = np.empty(count, dtype=np.int64)
@@ -396,9 +416,8 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
         bid[block, NEXT] = state[FREE]
         state[FREE] = block
         block = following
-    left = state[N_NODES]
+    left = _take_nodes(nodes, state)
     right = left + 1
-    state[N_NODES] += 2
     _new_leaf(nodes, split, left, dim)
     _new_leaf(nodes, split, right, dim)
     _orient(split, left, points, best_dim, value, True)
@@ -417,10 +436,10 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
 
 
 @njit(cache=True)
-def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes):
+def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes, node=0, depth=0):
+    """Add ``point`` below ``node`` (at ``depth``); returns the depth of the leaf it joined (or of
+    the two new leaves if that leaf split)."""
     dim = len(axes)
-    node = 0
-    depth = 0
     while nodes[node, LEFT] != -1:
         _widen(split, node, coords, point, dim)
         if coords[point, nodes[node, DIM]] < split[node, 0]:
@@ -442,6 +461,7 @@ def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes):
             depth += 1
     if depth > state[MAX_DEPTH]:
         state[MAX_DEPTH] = depth
+    return depth
 
 
 @njit(cache=True)
@@ -463,20 +483,35 @@ def _shuffled(n):
 
 @njit(cache=True)
 def _rebuild(coords, bxy, bid, nodes, split, state, axes):
-    """Re-insert every point in a shuffled order; restores O(log n) depth after sorted input."""
+    """Re-insert every point in a shuffled order into fresh arrays' rows (the whole tree)."""
     n = state[N_POINTS]
     _new_leaf(nodes, split, 0, coords.shape[1])
     state[N_NODES] = 1
     state[MAX_DEPTH] = 0
     state[N_BLOCKS] = 0
     state[FREE] = -1
+    state[FREE_NODES] = -1
     for j in _shuffled(n):
         _descend_and_add(coords, bxy, bid, nodes, split, state, j, axes)
-    for node in range(state[N_NODES]):  # a leaf of identical points: back in index order, so a
-        if nodes[node, LEFT] == -1 and nodes[node, FLAGS] == SAME | UNSORTED:  # query reads k of it
-            _sort_leaf_ids(bid, nodes, node)
+    _sort_duplicate_leaves(bid, nodes, 0)
     if state[MAX_DEPTH] > STACK_SIZE // 2 - 4:  # the queries' stacks hold STACK_SIZE levels
         raise RuntimeError("k-d tree: a rebuild left the tree deeper than its search stack")
+
+
+@njit(cache=True)
+def _sort_duplicate_leaves(bid, nodes, top):
+    """Put the leaves of identical points below ``top`` back in index order after a rebuild, so
+    a query reads k of such a leaf (the first k are the best by the tie rule), not all of it."""
+    stack = np.empty(STACK_SIZE, dtype=np.int64)
+    stack[0], size = top, 1
+    while size:
+        size -= 1
+        node = stack[size]
+        if nodes[node, LEFT] != -1:
+            stack[size], stack[size + 1] = nodes[node, LEFT], nodes[node, RIGHT]
+            size += 2
+        elif nodes[node, FLAGS] == SAME | UNSORTED:
+            _sort_leaf_ids(bid, nodes, node)
 
 
 @njit(cache=True)
@@ -501,16 +536,107 @@ def _sort_leaf_ids(bid, nodes, node):
 
 
 @njit(cache=True)
+def _points_below(nodes, top):
+    """How many points the leaves below ``top`` hold."""
+    stack = np.empty(STACK_SIZE, dtype=np.int64)
+    stack[0], size, total = top, 1, 0
+    while size:
+        size -= 1
+        node = stack[size]
+        if nodes[node, LEFT] != -1:
+            stack[size], stack[size + 1] = nodes[node, LEFT], nodes[node, RIGHT]
+            size += 2
+        else:
+            total += nodes[node, COUNT]
+    return total
+
+
+@njit(cache=True)
+def _rebuild_below(coords, bxy, bid, nodes, split, state, axes, top, depth, count):
+    """Re-insert the ``count`` points below ``top`` (at ``depth``) in a shuffled order into a
+    subtree grown anew from ``top``; its old nodes and blocks go on the free lists. The boxes of
+    ``top`` come out the same (the same points), those above it stay true. Returns the depth of
+    the deepest new leaf."""
+    ids = np.empty(count, dtype=np.int64)
+    pairs = np.empty(count, dtype=np.int64)  # one per inner node; leaves are never empty
+    stack = np.empty(STACK_SIZE, dtype=np.int64)
+    stack[0], size, seen, n_pairs = top, 1, 0, 0
+    while size:  # first read everything: freeing a pair overwrites its head
+        size -= 1
+        node = stack[size]
+        if nodes[node, LEFT] != -1:
+            pairs[n_pairs] = nodes[node, LEFT]
+            n_pairs += 1
+            stack[size], stack[size + 1] = nodes[node, LEFT], nodes[node, RIGHT]
+            size += 2
+            continue
+        block, left = nodes[node, HEAD], nodes[node, COUNT]
+        while block != -1:
+            for j in range(min(left, LEAF_SIZE)):
+                ids[seen + j] = bid[block, j]
+            seen += min(left, LEAF_SIZE)
+            left -= min(left, LEAF_SIZE)
+            following = bid[block, NEXT]
+            bid[block, NEXT] = state[FREE]
+            state[FREE] = block
+            block = following
+    for j in range(n_pairs):
+        nodes[pairs[j], HEAD] = state[FREE_NODES]
+        state[FREE_NODES] = pairs[j]
+    dim = coords.shape[1]
+    r = 1 + 2 * dim
+    cos, sin = split[top, r], split[top, r + 1]  # top keeps its axes, not its extents
+    _new_leaf(nodes, split, top, dim)
+    split[top, r], split[top, r + 1] = cos, sin
+    deepest = depth
+    for j in _shuffled(count):
+        deepest = max(deepest, _descend_and_add(coords, bxy, bid, nodes, split, state, ids[j], axes, top, depth))
+    _sort_duplicate_leaves(bid, nodes, top)
+    return deepest
+
+
+@njit(cache=True)
+def _rebalance(coords, bxy, bid, nodes, split, state, axes, point):
+    """Bring the path to ``point``, deeper than the limit, back within it by rebuilding the
+    smallest subtree on that path whose rebuild does so (a scapegoat: sorted input deepens one
+    path, and rebuilding all of the tree there cost O(n) every thousand inserts, 10^5 points on
+    a line 26 s). Falls back to rebuilding the whole tree."""
+    n = state[N_POINTS]
+    # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
+    limit = min(max(48, 4 * int(np.log2(n + 1)) + 16), STACK_SIZE // 2 - 4)  # knn pushes two a level
+    state[REBUILD_DEPTH] = limit
+    path = np.empty(STACK_SIZE, dtype=np.int64)
+    node, depth = 0, 0
+    while nodes[node, LEFT] != -1:
+        path[depth] = node
+        depth += 1
+        node = nodes[node, LEFT] if coords[point, nodes[node, DIM]] < split[node, 0] else nodes[node, RIGHT]
+    if depth <= limit:
+        return
+    # Aim halfway between a balanced depth and the limit, so the next rebuild is far off.
+    target = (limit + int(np.log2(n / LEAF_SIZE + 1)) + 1) // 2
+    count, child = nodes[node, COUNT], node
+    for level in range(depth - 1, 0, -1):
+        top = path[level]
+        sibling = nodes[top, RIGHT] if nodes[top, LEFT] == child else nodes[top, LEFT]
+        count += _points_below(nodes, sibling)
+        if level + int(np.log2(count / LEAF_SIZE + 1)) + 2 <= target:
+            if _rebuild_below(coords, bxy, bid, nodes, split, state, axes, top, level, count) <= limit:
+                return
+            break  # the shuffled subtree came out too deep: rebuild all
+        child = top
+    _rebuild(coords, bxy, bid, nodes, split, state, axes)
+    state[REBUILD_DEPTH] = min(max(limit, state[MAX_DEPTH] + 8), STACK_SIZE // 2 - 4)
+
+
+@njit(cache=True)
 def insert(tree, point):
     """Add point ``point`` (its row of ``coords`` must be filled, ``point == n``) to the tree."""
     coords, bxy, bid, nodes, split, state, axes = tree
-    _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes)
+    depth = _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes)
     state[N_POINTS] = point + 1
-    if state[MAX_DEPTH] > state[REBUILD_DEPTH]:
-        _rebuild(coords, bxy, bid, nodes, split, state, axes)
-        # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
-        limit = max(48, 4 * int(np.log2(state[N_POINTS] + 1)) + 16, state[MAX_DEPTH] + 8)
-        state[REBUILD_DEPTH] = min(limit, STACK_SIZE // 2 - 4)  # knn pushes two nodes a level
+    if depth > state[REBUILD_DEPTH]:
+        _rebalance(coords, bxy, bid, nodes, split, state, axes, point)
 
 
 # ----------------------------------------------------------------------------- queries

@@ -164,7 +164,8 @@ def assert_tree_invariants(model):
 
     Every stored point sits in exactly one leaf, in a block slot that holds its coordinates; a
     leaf's count matches its blocks; every block is in one leaf or on the free list; each node's
-    axis-aligned box holds the points below it and its oriented box holds their projections.
+    axis-aligned box holds the points below it and its oriented box holds their projections;
+    every node row is in the tree or on the free list, once.
     """
     coords, bxy, bid, nodes, split, state, _ = model.tree_
     n, n_blocks = int(state[kdtree.N_POINTS]), int(state[kdtree.N_BLOCKS])
@@ -216,4 +217,18 @@ def assert_tree_invariants(model):
         block_owner[free] = -2
         free = bid[free, kdtree.NEXT]
     assert np.all(block_owner != -1), "a block lost: neither in a leaf nor free"
+    # Every node row in use is in the tree or, with its pair, on the free list of a rebuilt subtree.
+    node_owner = np.zeros(int(state[kdtree.N_NODES]), dtype=int)
+    stack = [0]
+    while stack:
+        node = stack.pop()
+        node_owner[node] += 1
+        if nodes[node, kdtree.LEFT] != -1:
+            assert nodes[node, kdtree.RIGHT] == nodes[node, kdtree.LEFT] + 1, "children not a pair"
+            stack += [nodes[node, kdtree.LEFT], nodes[node, kdtree.RIGHT]]
+    pair = int(state[kdtree.FREE_NODES])
+    while pair != -1:
+        node_owner[pair:pair + 2] += 1
+        pair = nodes[pair, kdtree.HEAD]
+    assert np.all(node_owner == 1), "a node row lost, or both free and in the tree"
     assert n_blocks <= bxy.shape[0] and state[kdtree.N_NODES] <= nodes.shape[0]

@@ -77,6 +77,34 @@ def test_a_rebuild_shuffles_whatever_the_number_of_points():
     assert_knn_matches_brute_force(model, points, np.ones(n), queries, [1, 3, 40])
 
 
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_sorted_input_rebuilds_a_subtree_not_the_whole_tree(dim):
+    """A sorted line deepens one path; rebuilding the whole tree there cost O(n) every thousand
+    inserts (2x10^5 points 15-26 s, scripts/sorted_input.py). The subtree that grew too deep is
+    rebuilt instead: the root's first split stays, the subtree's old nodes are reused (the free
+    list), and the tree stays exact and whole."""
+    rng = np.random.default_rng(30 + dim)
+    spread = rng.normal(size=(2000, dim))
+    t = 5.0 + np.linspace(0.0, 1.0, 12000)[:, None] * np.ones((1, dim))  # beyond the rest, sorted
+    model = NearestNeighbourInverse(k=1, capacity=16)
+    model.partial_fit(np.zeros((len(spread), 1)), spread)
+    nodes = model.tree_[3]
+    first_split = (int(nodes[0, kdtree.DIM]), float(model.tree_[4][0, 0]))
+    model.partial_fit(np.zeros((len(t), 1)), t)
+    nodes, state = model.tree_[3], model.state_
+    assert state[kdtree.REBUILD_DEPTH] > 48, "the sorted line never went deeper than the limit"
+    assert (int(nodes[0, kdtree.DIM]), float(model.tree_[4][0, 0])) == first_split, "the whole tree was rebuilt"
+    assert state[kdtree.MAX_DEPTH] <= state[kdtree.REBUILD_DEPTH] + 1 < kdtree.STACK_SIZE // 2
+    assert_tree_invariants(model)
+    points = np.vstack([spread, t])
+    more = np.vstack([rng.normal(size=(200, dim)), 5.5 + rng.normal(size=(100, dim))])  # reuses free rows
+    model.partial_fit(np.zeros((len(more), 1)), more)
+    assert_tree_invariants(model)
+    points = np.vstack([points, more])
+    queries = np.vstack([rng.normal(size=(20, dim)), 5.0 + rng.uniform(-0.5, 1.5, size=(20, dim))])
+    assert_knn_matches_brute_force(model, points, np.ones(len(points)), queries, [1, 3, 40])
+
+
 def test_a_leaf_of_duplicates_is_in_index_order_after_a_rebuild():
     """A rebuild left the leaf of 300 identical points out of index order, so a query read all
     of it instead of its first k (0.4 us became 354 us near 10^5 duplicates)."""
