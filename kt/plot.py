@@ -131,12 +131,13 @@ def _qualitative_colors(labels):
 
 
 def learning_curves(frame, experiment, title, robot=None, labels=None, colors=None,
-                    styles=None, mark_transfers=True) -> Figure | None:
+                    styles=None, mark_transfers=True, difference_to=None) -> Figure | None:
     """Reaching rate against exploration time: mean over seeds, band ±1 s.d., one curve per label.
 
     ``labels`` (default: every label, ordered by ``report.conditions``) picks and orders curves;
     ``scratch`` is black; ``colors``/``styles`` map label -> colour / line style. None when the
-    experiment has no rows.
+    experiment has no rows. ``difference_to`` (a label) adds a panel below: every other label
+    but scratch less that one, paired by seed, band ± s.e. (differences the s.d. bands hide).
     """
     table = report.conditions(frame, experiment, robot)
     if table.empty:
@@ -166,13 +167,16 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     # Beyond 16 curves it takes two columns, and the figure grows in height with them.
     columns = 1 if len(labels) <= 16 else 2
     width = 7.0 + (2.5 + 0.075 * max(longest - 24, 0)) * columns if many else 7.0
-    figure = _new_figure(width, max(4.8, 0.22 * len(labels) / columns + 1.2))
-    ax = figure.add_subplot()
+    paired = difference_to in labels
+    figure = _new_figure(width, max(4.8, 0.22 * len(labels) / columns + 1.2) + 2.6 * paired)
+    ax, below = (figure.subplots(2, 1, sharex=True, height_ratios=[2, 1]) if paired
+                 else (figure.add_subplot(), None))
     for label, name in zip(labels, names):  # "(n=N)": an under-seeded condition; "(n=2–3)": in part
         curve = stats[stats["label"] == label]
         spread = curve["std"].fillna(0.0)
         ax.plot(curve["time"], curve["mean"], color=colors[label], lw=1.8,
-                ls=(styles or {}).get(label, "-"), label=name)
+                ls=(styles or {}).get(label, "-"), label=name,
+                zorder=3 if label == report.REFERENCE else 2)  # scratch seen where all coincide
         ax.fill_between(curve["time"], curve["mean"] - spread, curve["mean"] + spread,
                         color=colors[label], alpha=0.15, linewidth=0)
         at = table.at[label, "transfer_at"]
@@ -180,15 +184,37 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
             ax.axvline(at, color=colors[label], ls=":", lw=1.0, alpha=0.8)
     ax.set_xlim(0, float(stats["time"].max()))
     ax.set_ylim(0, 1)
-    ax.set_xlabel("exploration time (s)")
+    (below if paired else ax).set_xlabel("exploration time (s)")
     ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, experiment, robot)})")
+    if paired:
+        _difference_panel(below, frame, experiment, robot, difference_to,
+                          [lab for lab in labels if lab not in (report.REFERENCE, difference_to)],
+                          colors, styles or {})
     source = report.source_data_text(frame, experiment, robot)
     ax.set_title(f"{title}\n{source}" if source else title, fontsize="medium")
     ax.grid(alpha=0.3)
     # Inside, where it covers the least of the curves (low curves ended under a fixed lower right).
     where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncols=columns) if many else dict(loc="best")
-    ax.legend(title=_band_title(counts), fontsize="small", title_fontsize="small", **where)
+    units = [text for mark, text in (("@", "@T: transfer at T s"), ("thr=", "thr in m"))
+             if any(mark in label for label in labels)]
+    ax.legend(title=_band_title(counts) + ("\n" + ", ".join(units) if units else ""),
+              fontsize="small", title_fontsize="small", **where)
     return figure
+
+
+def _difference_panel(ax, frame, experiment, robot, reference, labels, colors, styles):
+    """Per label, ``label - reference`` paired by seed over time: mean, band ± s.e."""
+    for label in labels:
+        curve = report.paired_curve(frame, experiment, label, reference, robot=robot)
+        if curve.empty:
+            continue
+        se = curve["se"].fillna(0.0)
+        ax.plot(curve["time"], curve["mean"], color=colors[label], lw=1.5, ls=styles.get(label, "-"))
+        ax.fill_between(curve["time"], curve["mean"] - se, curve["mean"] + se, color=colors[label],
+                        alpha=0.2, linewidth=0)
+    ax.axhline(0.0, color="gray", lw=0.8)
+    ax.set_ylabel(f"less {reference}\n(paired, band ± s.e.)", fontsize="small")
+    ax.grid(alpha=0.3)
 
 
 def _with_transfer_steps(stats, before):
@@ -227,6 +253,13 @@ def fig4b(frame) -> Figure | None:
     return _transfer_curve_figure(frame, "fig4", "lpa", "Fig. 4b: three-link robots, LPA transfer")
 
 
+def fig4_uniform(frame) -> Figure | None:
+    """Fig. 4b's experiment with uniform source data (the source's whole joint range), where
+    kt's LPA extrapolates and the paper's negative transfer appears."""
+    return _transfer_curve_figure(frame, "fig4_uniform", "lpa",
+                                  "Fig. 4b with uniform source data: three-link robots, LPA transfer")
+
+
 def fig5a(frame) -> Figure | None:
     """Fig. 5a: three-link learning curves per ground-truth threshold, scratch, unfiltered LPA."""
     thresholds = report.threshold_labels(frame, "fig5")
@@ -239,20 +272,24 @@ def fig5a(frame) -> Figure | None:
                    for i, lab in enumerate(thresholds.values())})
     return learning_curves(frame, "fig5", "Fig. 5a: three-link robots, LPA with threshold filter",
                            labels=[report.REFERENCE, *unfiltered, *thresholds.values()],
-                           colors=colors, styles=styles, mark_transfers=False)
+                           colors=colors, styles=styles, mark_transfers=False,
+                           difference_to=thresholds.get(0.005))
 
 
 def fig5b(frame) -> Figure | None:
     """Fig. 5b: reaching rate against threshold (log axis) at 20, 40, 60, 80, 100 % of the
-    duration; "none" is unfiltered LPA, dotted lines are scratch at the same time."""
+    duration; "none" is unfiltered LPA, dotted lines are scratch at the same time. A panel below
+    gives each threshold less the paper's best, 0.005 m, paired by seed (bars ± s.e.)."""
     thresholds = report.threshold_labels(frame, "fig5")
     if not thresholds:
         return None
     unfiltered = list(report.transfer_labels(frame, "fig5", "lpa").values())
     x = np.array(sorted(thresholds))
     x_none = x.max() * 2.0
-    figure = _new_figure(7.5, 4.8)
-    ax = figure.add_subplot()
+    best = thresholds.get(0.005)
+    figure = _new_figure(7.5, 4.8 + 2.6 * (best is not None))
+    ax, below = (figure.subplots(2, 1, sharex=True, height_ratios=[2, 1]) if best is not None
+                 else (figure.add_subplot(), None))
     colors = _sequential_colors(list(report.FRACTIONS), "viridis")
     handles = []
     for i, (fraction, time) in enumerate(report.fraction_times(frame, "fig5")):
@@ -269,6 +306,17 @@ def fig5b(frame) -> Figure | None:
                         marker="s", ms=5, capsize=2)
         if scratch := report.rate_at(frame, "fig5", report.REFERENCE, time):
             ax.axhline(scratch[0], color=color, ls=":", lw=1.2)
+        if below is not None:  # 0.005 m itself at 0 by definition, "none" apart as above
+            for points, style in (([(t, thresholds[t]) for t in x], dict(marker="o", ms=3, lw=1.0)),
+                                  ([(x_none, unfiltered[0])] if unfiltered else [],
+                                   dict(marker="s", ms=4, ls="none"))):
+                pairs = [(t * jitter, report.paired_difference(frame, "fig5", label, time, reference=best))
+                         for t, label in points]
+                pairs = [(where, p) for where, p in pairs if p is not None]
+                if pairs:
+                    below.errorbar([w for w, _ in pairs], [p.mean for _, p in pairs],
+                                   yerr=[np.nan_to_num(p.se) for _, p in pairs], color=color,
+                                   capsize=2, **style)
         label = f"{fraction:.0%} ({time:g} s)"
         handles.append(Line2D([], [], color=color, marker="o", label=label))
     handles += [Line2D([], [], color="gray", marker="o", label="thresholded LPA"),
@@ -279,7 +327,12 @@ def fig5b(frame) -> Figure | None:
     ax.set_xticks(ticks, [f"{t:g}" for t in x] + (["none"] if unfiltered else []))
     ax.minorticks_off()
     ax.set_ylim(0, 1)
-    ax.set_xlabel("transfer threshold (m, log scale)")
+    if below is not None:
+        below.axhline(0.0, color="gray", lw=0.8)
+        below.set_ylabel(f"less {best}\n(paired, bars ± s.e.)", fontsize="small")
+        below.grid(alpha=0.3)
+        below.minorticks_off()
+    (below if below is not None else ax).set_xlabel("transfer threshold (m, log scale)")
     ax.set_ylabel(f"reaching rate (error ≤ {report.tolerance_text(frame, 'fig5')})")
     source = report.source_data_text(frame, "fig5")
     ax.set_title("Fig. 5b: three-link robots, threshold at fractions of the total time"
@@ -309,6 +362,7 @@ EXPERIMENT_FIGURES = {
     "fig3a": (("fig3a", fig3a),),
     "fig3b": (("fig3b", fig3b),),
     "fig4": (("fig4b", fig4b),),
+    "fig4_uniform": (("fig4_uniform_three_link", fig4_uniform),),
     "fig5": (("fig5a", fig5a), ("fig5b", fig5b)),
     "negative_transfer": (("negative_transfer", negative_transfer),),
 }

@@ -39,7 +39,7 @@ ACCURACY_TOLERANCE = 0.025  # "about 92.75 %": within 2.5 percentage points
 REUSE_TOLERANCE = 0.05  # reuse fractions match the paper within 5 percentage points
 LIFT_TARGET = 0.15  # issue target: LPA at 180 s lifts the rate at 180 s by >= 0.15
 TIE_SE = 2  # claim l: a threshold within 2 paired s.e. of the best is tied with it
-SLIGHT = 0.5  # claim e': the paper's "only a slight boost" of PA read as at most half LPA's lift
+SLIGHT = 0.5  # claims e' and o: "only a slight boost" / "small improvement" read as at most half the other lift
 KEEP_ORACLE_LIFT = 0.8  # negative-transfer criterion 1: keep >= 80 % of the oracle's lift
 MAX_DIP = 0.01  # negative-transfer criterion 2: never more than 0.01 below scratch
 
@@ -813,10 +813,16 @@ def _claim_fig4_degrades(frame, experiment="fig4"):
     label = _fig4_label(frame, experiment)
     at = transfer_time(frame, experiment, label)
     curve = paired_curve(frame, experiment, label)
-    below = curve[(curve["time"] >= at - _TOL) & (curve["mean"] < 0)]
+    after = curve[curve["time"] >= at - _TOL]
+    below = after[after["mean"] < 0]
     crossing = float(below["time"].iloc[0]) if len(below) else None
+    # The mean's first dip can be noise (-0.0003 at 1980 s): say when it is beyond 2 paired s.e.
+    clear = after[after["mean"] + TIE_SE * after["se"].fillna(0.0) < 0]
     final = _final(frame, experiment, label)
     when = "never" if crossing is None else f"{crossing:g} s"
+    if crossing is not None:
+        when += f" (by more than {TIE_SE:g} s.e. from {float(clear['time'].iloc[0]):g} s)" if len(clear) else \
+            f" (never by more than {TIE_SE:g} s.e.)"
     text = f"{label} first below scratch: {when}; final ({final.time:g} s): {_fmt_paired(final)}"
     return text, final.mean < 0 and crossing is not None and crossing > at + _TOL
 
@@ -945,9 +951,12 @@ def _claim_tiny_threshold(frame):
         raise _Missing("fig5 has no threshold above 0.001 m")
     lift = _lift(frame, "fig5", tiny)
     against = {t: _paired(frame, "fig5", tiny, lift.time, lab) for t, lab in others.items()}
+    # "Small" read as claim e' reads "slight": at most SLIGHT of each larger threshold's lift.
+    ratios = {t: lift.mean / _lift(frame, "fig5", lab).mean for t, lab in others.items()}
     text = f"lift {_fmt_paired(lift)}; " + "; ".join(
-        f"vs {t:g} m: {_fmt_paired(p)}" for t, p in against.items())
-    return text, lift.mean > 0 and all(p.mean < 0 for p in against.values())
+        f"vs {t:g} m: {_fmt_paired(p)} ({ratios[t]:.0%} of its lift)" for t, p in against.items())
+    return text, (lift.mean > 0 and all(p.mean < 0 for p in against.values())
+                  and all(0 < r <= SLIGHT for r in ratios.values()))
 
 
 # (key, claim, what the paper says, function(frame) -> (measured text, ok))
@@ -992,7 +1001,7 @@ FIG5_CLAIMS = (
      "asymptotic performance suffers from negative transfer", _claim_large_thresholds),
     ("n'", "0.02 and 0.05 m lift less than 0.005 and 0.01 m at the transfer (paired, each pair)",
      "\"a slightly worse performance boost than 0.005 and 0.01\" (Fig. 5a)", _claim_large_lift_less),
-    ("o", "0.001 m lifts (> 0), less than every larger threshold (paired)",
+    ("o", f"0.001 m lifts (> 0), less than every larger threshold (paired), at most {SLIGHT:.0%} of each one's lift",
      "\"only a small improvement\" at 0.001 (Fig. 5a)", _claim_tiny_threshold),
 )
 
@@ -1252,7 +1261,13 @@ def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
                       _reuse_table(frame), ""]
     lines += _negative_transfer_section(frame)
     if figures:
-        lines += ["## Figures", ""] + [f"- `figures/{name}`" for name in figures] + [""]
+        # One entry per figure, its PNG shown (docs/figures holds the PNGs of docs/report.md).
+        stems = dict.fromkeys(name.rsplit(".", 1)[0] for name in figures)
+        lines += ["## Figures", ""]
+        for stem in stems:
+            kinds = [name.rsplit(".", 1)[1] for name in figures if name.rsplit(".", 1)[0] == stem]
+            shown = f"![{stem}](figures/{stem}.png)" if "png" in kinds else f"`figures/{stem}`"
+            lines += [f"{shown} `figures/{stem}` ({', '.join(kinds)})", ""]
     return "\n".join(lines)
 
 

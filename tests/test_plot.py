@@ -392,7 +392,7 @@ def test_main_writes_figures_and_report(plotted):
     assert "Read 10 results file(s)" in text  # one per condition, 3 corrupt ones skipped
     assert "| b | LPA transfer at 180 s lifts" in text and "**reproduced**" in text
     assert "### fig3b (two_link)" in text and "| 120 s |" in text and "final (1000 s)" in text
-    assert "- `figures/fig3b.png`" in text
+    assert "![fig3b](figures/fig3b.png) `figures/fig3b` (png, pdf)" in text
 
 
 def test_corrupt_files_are_named_and_the_rest_still_plots(plotted):
@@ -1334,3 +1334,47 @@ def test_hand_made_files_may_write_nan_in_number_columns_and_plain_names_keep_th
     assert frame["transfer_at"].isna().all() and len(frame) == len(rows)
     stems = [stem for stem, _ in plot.figure_jobs(report.prepare(load_all([tmp_path / "runs"]))[0])]
     assert "custom_arm_2" in stems and "task_spaces_arm_2" in stems
+
+
+def write_fig5(root, lifts):
+    """fig5 runs: scratch, and per label a lift from the transfer at 900 s on (+0.002 on odd seeds)."""
+    times = [float(t) for t in range(0, 5000, 300)] + [5000.0]
+
+    def base(t, seed):
+        return 0.05 + 0.4 * t / 5000.0 + 0.01 * (seed - 4.5)
+
+    write_condition(root, "fig5", "scratch", base, robot="three_link", times=times)
+    for label, lift in lifts.items():
+        threshold = float(label.split("=")[1]) if "=" in label else None
+        write_condition(root, "fig5", label,
+                        lambda t, seed, lift=lift: base(t, seed) + (lift + 0.002 * (seed % 2)) * (t >= 900),
+                        robot="three_link", times=times, transfer="lpa", transfer_at=900.0,
+                        threshold=threshold, accuracy=0.9, reuse=0.8)
+
+
+@pytest.mark.parametrize("tiny, verdict", [(0.14, True), (0.2, False)])
+def test_claim_o_reads_a_small_improvement_as_at_most_half_each_larger_threshold_s_lift(tmp_path, tiny, verdict):
+    """Claim o asked only that 0.001 m lift less than the others, so a lift of 0.29 beside 0.3
+    was "only a small improvement" (a review); it is now at most half of each one's lift."""
+    write_fig5(tmp_path, {"lpa@900 thr=0.001": tiny, "lpa@900 thr=0.005": 0.30, "lpa@900 thr=0.02": 0.32})
+    claim = claims(load_all([tmp_path]))["o"]
+    assert claim.verdict == ("reproduced" if verdict else "not reproduced"), claim.measured
+    assert f"vs 0.005 m: -{0.301 - tiny - 0.001:.3f}" in claim.measured
+    assert f"({(tiny + 0.001) / 0.301:.0%} of its lift)" in claim.measured
+
+
+def test_fig5_panels_below_show_each_threshold_less_0_005_m_paired_by_seed(tmp_path):
+    """Fig. 5's claims rest on differences of 0.01-0.03 that its ± 1 s.d. bands and bars hide (a
+    review): a panel below each gives the paired difference to 0.005 m, with its s.e."""
+    write_fig5(tmp_path, {"lpa@900 thr=0.005": 0.30, "lpa@900 thr=0.02": 0.32, "lpa@900": 0.31})
+    frame = report.paper_rows(report.prepare(load_all([tmp_path]))[0])
+    top, below = plot.fig5a(frame).axes[:2]
+    assert below.get_ylabel().startswith("less lpa@900 thr=0.005")
+    curves = {round(float(line.get_ydata()[-1]), 6) for line in below.get_lines()[:-1]}  # last: y=0
+    assert curves == {0.02, 0.01}  # 0.02 m and unfiltered; scratch and 0.005 m itself are not drawn
+    bars = plot.fig5b(frame).axes[1]
+    ends = sorted(round(float(y), 6) for line in bars.get_lines() for y in line.get_ydata()
+                  if line.get_marker() in ("o", "s"))
+    assert ends == sorted([0.0, 0.02, 0.01] * 5)  # at each of the five fractions
+    title = plot.EXPERIMENT_FIGURES["fig4_uniform"][0]
+    assert title[0] == "fig4_uniform_three_link"  # the README's file name, now titled as Fig. 4b
