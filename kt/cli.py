@@ -9,13 +9,16 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import locale
 import logging
 import math
 import os
 import re
 import shlex
 import shutil
+import signal
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -222,10 +225,17 @@ def _folder_lock(output_dir: Path):
         yield
 
 
-def _refuse_if_written_meanwhile(results: Path, state_before) -> None:
-    if _file_state(results) != state_before:
-        _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
-              "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
+def _written_meanwhile(results: Path, state_before, config_hash: str) -> bool:
+    """Whether another run wrote this configuration's complete results while this one ran (two
+    sweeps over one folder): this run's would be the same, so it skips writing. Refuses if
+    another run wrote anything else there; False if the file is as this run found it."""
+    if _file_state(results) == state_before:
+        return False
+    if completed_config_hash(results.parent) == config_hash and _damage(results) is None:
+        log.info("already complete, skipped: %s (written by another run while this one ran)", results)
+        return True
+    _fail(f"{results} was written by another run while this one ran; refusing to overwrite "
+          "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
 
 
 def _refuse_existing(output_dir: Path, message: str) -> None:
@@ -236,6 +246,37 @@ def _refuse_existing(output_dir: Path, message: str) -> None:
     _fail(message, error=OutputExists)
 
 
+class _BytesLogged(logging.Filter):
+    """Counts the bytes this process writes through a log file's handler, so a refused run can
+    take out its own lines and only when no other run wrote to that file meanwhile."""
+
+    def __init__(self, handler: logging.FileHandler):
+        super().__init__()
+        self.handler, self.count = handler, 0
+
+    def filter(self, record) -> bool:
+        try:  # never stop a log line: a count it cannot make leaves the log whole
+            encoding = self.handler.encoding
+            if encoding in (None, "locale"):  # what open() used for the file
+                encoding = locale.getpreferredencoding(False)
+            text = self.handler.format(record) + self.handler.terminator
+            self.count += len(text.encode(encoding, self.handler.errors or "strict"))
+        except Exception:  # noqa: BLE001
+            self.count = math.nan
+        return True
+
+
+_LOGGED: dict[str, _BytesLogged] = {}  # log file (absolute path) -> its counter
+
+
+def _count_logged_bytes() -> None:
+    """Attach a ``_BytesLogged`` to every file handler of the root logger (Hydra's job log)."""
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler) and handler.baseFilename not in _LOGGED:
+            _LOGGED[handler.baseFilename] = _BytesLogged(handler)
+            handler.addFilter(_LOGGED[handler.baseFilename])
+
+
 def _discard_unused_run_dir(output_dir: Path) -> None:
     """Remove what Hydra wrote into a run directory for a run that never started (a bad value,
     or results of another run there: then only this run's log lines go)."""
@@ -243,12 +284,17 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     log_file = output_dir / f"{HydraConfig.get().job.name}.log"
     size = before.get("logs", {}).get(log_file.name)
     results_there = (output_dir / RESULTS_NAME).exists()
+    counter = _LOGGED.get(os.path.abspath(log_file))
+    now = log_file.stat().st_size if log_file.is_file() else None
+    # Only this run wrote to the log since kt-run looked (another single run given the same
+    # hydra.run.dir may have: then every line stays, this run's too).
+    alone = counter is None or now == (size or 0) + counter.count
     # A log there before kt-run loses only this run's lines; one this run made goes (also where
     # the folder's state is unknown and it holds no results: a run that never started). With an
     # unknown state (hydra.run.dir=${...}) beside another run's results, that run's log stays whole.
-    if log_file.is_file() and size is not None and log_file.stat().st_size > size:
+    if now is not None and alone and size is not None and now > size:
         os.truncate(log_file, size)
-    elif log_file.is_file() and size is None and (before or not results_there):
+    elif now is not None and alone and size is None and (before or not results_there):
         log_file.unlink()
     if results_there:
         return
@@ -400,6 +446,9 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
     results = output_dir / RESULTS_NAME
     suspect, damage = None, None  # a damaged results.csv's bytes, or those of one taken for this
     # job's interrupted write; and what is wrong with the first
+    # Before the checks: results another run writes after them must differ from this state (taken
+    # after them, results landing in between were overwritten unseen).
+    state_before = _file_state(results)
     if results.exists() and not os.access(results, os.R_OK):
         _refuse_existing(output_dir, f"{results} cannot be read by this user, so kt-run cannot tell whose results it "
               "holds; refusing to overwrite it (fix its permissions, or choose another "
@@ -426,14 +475,14 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             _refuse_existing(output_dir, f"{results} already holds results of a different configuration"
                              f"{differences}; refusing to overwrite them (choose another hydra.run.dir "
                              "/ hydra.sweep.dir, or move them)")
-    state_before = _file_state(results)
     classes = _own_classes(settings)  # before the run: the code this process imported
     if suspect is None and (twin := _finished_twin(settings, output_dir, classes)) is not None:
         for sentence in settings.ineffective_options():  # as the run would have said them
             log.warning("%s", sentence)
         folder, text, record = twin
         with _folder_lock(output_dir):
-            _refuse_if_written_meanwhile(results, state_before)
+            if _written_meanwhile(results, state_before, config_hash):
+                return None
             _save_record(cfg, output_dir)
             write_results_text(output_dir, text, record["rows"], config_hash,
                                meta={**{k: record[k] for k in ("label", "seed", "kt", "settings")},
@@ -458,7 +507,8 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                           "that is not a number (an overflow in the model's arithmetic?); no results "
                           "were written")
     with _folder_lock(output_dir):  # the check and the writes as one step
-        _refuse_if_written_meanwhile(results, state_before)
+        if _written_meanwhile(results, state_before, config_hash):
+            return None
         if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
             # A damaged file (perhaps edited by hand), or not this job's interrupted write after
             # all (a copied file with the same label, seed and length): kept beside the new results.
@@ -533,19 +583,49 @@ def _leave_ctrl_c_to_the_parent() -> None:
     """In a joblib (loky) worker, ignore Ctrl-C: the terminal sends it to the whole process group,
     and each worker printed its own KeyboardInterrupt traceback under kt-run's one line. The
     parent stops the sweep and kills its workers; results are written whole at a job's end, so a
-    killed job leaves none."""
+    killed job leaves none. A worker also exits once its parent is gone (``_exit_with_the_parent``)."""
     import multiprocessing
-    import signal
 
     if multiprocessing.current_process().name.startswith("LokyProcess"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _exit_with_the_parent()
+
+
+_JOB = threading.Lock()  # held while a job runs in this process
+
+
+def _run_job_held(cfg: DictConfig, output_dir: Path) -> Path | None:
+    """``run_job`` holding ``_JOB``. A function of its own: the joblib launcher pickles the task
+    function by value (its module name is hydra.main's wrapper), and a lock does not pickle."""
+    with _JOB:
+        return run_job(cfg, output_dir)
+_WATCHED: list[int] = []  # the parent a worker's watch thread watches
+
+
+def _exit_with_the_parent() -> None:
+    """A joblib worker whose parent died (``kill -9`` of kt-run alone) finishes the job in hand,
+    whose results are then whole, and exits: it went on with the jobs queued for it and then
+    idled for good, and a rerun clashed with it."""
+    if _WATCHED:
+        return
+    _WATCHED.append(os.getppid())
+
+    def watch():
+        while os.getppid() == _WATCHED[0]:
+            time.sleep(0.5)
+        with _JOB:
+            os._exit(1)
+
+    threading.Thread(target=watch, name="kt-exit-with-the-parent", daemon=True).start()
 
 
 @hydra.main(version_base="1.3", config_path="pkg://kt.conf", config_name="config")
 def _hydra_entry(cfg: DictConfig) -> str:
     _leave_ctrl_c_to_the_parent()
+    if not _in_sweep():
+        _count_logged_bytes()
     output_dir = Path(HydraConfig.get().runtime.output_dir)
-    path = run_job(cfg, output_dir)
+    path = _run_job_held(cfg, output_dir)
     if HydraConfig.get().mode.name == "RUN":
         print(f"results: {path or output_dir / RESULTS_NAME}")
     return JOB_SKIPPED if path is None else str(path)  # for the sweep's progress lines
@@ -1112,6 +1192,16 @@ def _check_launcher(args: list[str]) -> str | None:
     return None
 
 
+_STOPPED: list[int] = []  # the signal that stopped kt-run, if not Ctrl-C
+
+
+def _stop(signum, frame) -> None:
+    """SIGTERM's handler: stop as Ctrl-C does (the joblib launcher then stops its workers;
+    killed, kt-run left them running their queued jobs)."""
+    _STOPPED.append(signum)
+    raise KeyboardInterrupt
+
+
 def run_main() -> None:
     """``kt-run``."""
     args = sys.argv[1:]
@@ -1120,12 +1210,14 @@ def run_main() -> None:
                or _check_output_dir(args) or _check_single_preset(args))
     if message:
         _fail(message)
+    signal.signal(signal.SIGTERM, _stop)  # kill PID: as Ctrl-C, so a sweep's workers stop too
     try:
         _hydra_entry()
     except KeyboardInterrupt:
         # Results are written whole at a job's end, so an interrupted job left none.
-        print("kt-run: interrupted; jobs that had not finished wrote no results", file=sys.stderr)
-        raise SystemExit(130) from None
+        stopped = "terminated" if _STOPPED else "interrupted"
+        print(f"kt-run: {stopped}; jobs that had not finished wrote no results", file=sys.stderr)
+        raise SystemExit(128 + (_STOPPED[0] if _STOPPED else signal.SIGINT)) from None
 
 
 def plot_main() -> None:

@@ -195,6 +195,10 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
         # is still compared with it; without one, the group cannot be told apart at all.
         known = recorded != ""
         if not known.any() or (preset is None and not known.all()):
+            if known.any():  # a CSV copied without its results.json, or one of an older kt
+                notes.append(f"{experiment} / {label}: {int((~known).sum())} of {len(known)} runs recorded no "
+                             "settings (no results.json), so kt-plot cannot tell whether they share the "
+                             "others' configuration; they are one curve with them")
             continue
         parsed = {source: json.loads(text) for source, text in zip(group["source_file"][known], recorded[known])}
         for key, default in UNRECORDED_DEFAULTS.items():

@@ -96,20 +96,24 @@ def _figure(results, args, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # One scale for every panel; each point at its mapped position x_hat, where the model files
+    # the sample (an inaccurate map can put it beyond the target's reach); the correspondences
+    # beneath, so they hide none of the points.
     fig, axes = plt.subplots(1, len(args.choices), figsize=(5 * len(args.choices), 4.6),
-                             squeeze=False, constrained_layout=True)
+                             squeeze=False, constrained_layout=True, sharex=True, sharey=True)
     for ax, choice in zip(axes[0], args.choices):
         errors, _, x_hat, x_t, _ = results[(args.robot, choice, 0)]
         order = np.argsort(errors)
+        ax.scatter(x_t[:, 0], x_t[:, 1], s=1, c="red", alpha=0.5, label="correspondences", zorder=1)
         art = ax.scatter(x_hat[order, 0], x_hat[order, 1], c=np.clip(errors[order], 1e-4, 0.1),
-                         s=3, cmap="viridis", norm=matplotlib.colors.LogNorm(1e-4, 0.1))
-        ax.scatter(x_t[:, 0], x_t[:, 1], s=2, c="red", label="correspondences")
+                         s=3, cmap="viridis", norm=matplotlib.colors.LogNorm(1e-4, 0.1), zorder=2)
         ax.set_title(f"source data: {choice} (seed 0)\nwithin 1 cm: {np.mean(errors <= 0.01):.0%}")
         ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.legend(loc="lower left", fontsize=8)
-    fig.colorbar(art, ax=axes[0].tolist(), label="transfer error (m), log scale")
+        ax.set_xlabel("mapped x (m)")
+        ax.set_ylabel("mapped y (m)")
+        ax.legend(loc="lower left", fontsize=8, markerscale=4)
+    fig.colorbar(art, ax=axes[0].tolist(), extend="both",
+                 label="transfer error |FK(q_hat) - x_hat| (m), log scale, clipped to [1e-4, 0.1]")
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"transfer_error_{args.robot}.png"
     fig.savefig(path, dpi=110)

@@ -1378,3 +1378,17 @@ def test_fig5_panels_below_show_each_threshold_less_0_005_m_paired_by_seed(tmp_p
     assert ends == sorted([0.0, 0.02, 0.01] * 5)  # at each of the five fractions
     title = plot.EXPERIMENT_FIGURES["fig4_uniform"][0]
     assert title[0] == "fig4_uniform_three_link"  # the README's file name, now titled as Fig. 4b
+
+
+def test_a_run_without_recorded_settings_beside_runs_with_them_is_noted(tmp_path):
+    """A results.csv copied without its results.json switched off the separation of its label
+    silently: it was averaged with the others whatever its configuration (a probe)."""
+    for seed in (0, 1):
+        write_results(tmp_path / str(seed), rows_for("custom", "lpa@120", seed, scratch_rate),
+                      meta={"settings": {"explorer.noise": 0.05}})
+    write_results(tmp_path / "2", rows_for("custom", "lpa@120", 2, scratch_rate), meta={"settings": {"explorer.noise": 0.1}})
+    (tmp_path / "2" / "results.json").unlink()
+    frame, notes = report.prepare(load_all([tmp_path]))
+    assert set(frame["label"]) == {"lpa@120"}
+    assert notes == ["custom / lpa@120: 1 of 3 runs recorded no settings (no results.json), so kt-plot "
+                     "cannot tell whether they share the others' configuration; they are one curve with them"]

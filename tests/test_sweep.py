@@ -355,12 +355,52 @@ def test_ctrl_c_of_a_joblib_sweep_is_one_line_and_the_rerun_completes_identicall
     assert results_bytes(sweep, range(6)) == reference
 
 
+@pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGKILL])
+def test_killing_only_kt_run_of_a_joblib_sweep_leaves_no_worker_and_the_rerun_completes(tmp_path, reference, stop):
+    """``kill PID`` (the README's way to stop a sweep) or ``kill -9 PID`` of kt-run alone, not of
+    its process group: its joblib workers went on with their queued jobs and then idled for good
+    (a rerun clashed with them). SIGTERM now stops kt-run as Ctrl-C does (exit 143); a worker
+    whose parent died finishes the job in hand and exits."""
+    sweep = tmp_path / "sweep"
+    args = [_kt_run(), "-m", "seed=range(6)", *TINY, f"hydra.sweep.dir={sweep}",
+            "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    process = subprocess.Popen(args, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not completed(sweep) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    if process.poll() is not None:
+        pytest.fail(f"the sweep ended before the signal:\n{process.stdout.read()[-2000:]}")
+    os.kill(process.pid, stop)
+    output = process.communicate(timeout=60)[0]
+    if stop == signal.SIGTERM:
+        assert process.returncode == 143, output[-2000:]
+        assert "kt-run: terminated; jobs that had not finished wrote no results" in output
+        assert "Traceback" not in output, output[-3000:]
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # the workers and loky's resource tracker are gone
+        try:
+            os.killpg(process.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.killpg(process.pid, signal.SIGKILL)
+        pytest.fail("a process of the stopped sweep was still running 30 s later")
+    for path in sweep.glob("*/results.csv"):
+        assert len(read_results(path)) == ROWS
+    assert not list(sweep.glob("*/.results.csv-*.tmp"))
+    kt(tmp_path, sweep, "seed=range(6)")
+    assert results_bytes(sweep, range(6)) == reference
+
+
 def test_a_loky_worker_ignores_ctrl_c_and_the_main_process_does_not(monkeypatch):
     """What the test above cannot show every time (the traceback came now and then)."""
     import multiprocessing
 
     from kt.cli import _leave_ctrl_c_to_the_parent
 
+    monkeypatch.setattr("kt.cli._exit_with_the_parent", lambda: None)  # no watch of pytest's parent
     before = signal.getsignal(signal.SIGINT)
     try:
         _leave_ctrl_c_to_the_parent()
