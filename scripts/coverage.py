@@ -113,7 +113,7 @@ def _figure(results, args, out: Path) -> None:
         ax.set_ylabel("mapped y (m)")
         ax.legend(loc="lower left", fontsize=8, markerscale=4)
     fig.colorbar(art, ax=axes[0].tolist(), extend="both",
-                 label="transfer error |FK(q_hat) - x_hat| (m), log scale, clipped to [1e-4, 0.1]")
+                 label="transfer error (m), log scale")
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"transfer_error_{args.robot}.png"
     fig.savefig(path, dpi=110)
