@@ -71,7 +71,8 @@ def main(argv=None) -> None:
         cells = []
         for tol in TOLERANCES:
             acc = np.array([np.mean(r[0] <= tol) for r in runs]) * 100
-            cells.append(f"{acc.mean():.1f} ± {acc.std(ddof=1):.1f} %")
+            spread = f" ± {acc.std(ddof=1):.1f}" if len(acc) > 1 else ""  # no s.d. of one seed
+            cells.append(f"{acc.mean():.1f}{spread} %")
         print(f"| {choice} | {ks.mean():.0f} | " + " | ".join(cells) + " |")
     print("\n## accuracy within 1 cm by distance to the nearest correspondence "
           "(joint space, fraction of each joint's range)\n")
@@ -84,8 +85,8 @@ def main(argv=None) -> None:
         for a, b in zip(BINS, BINS[1:]):
             inside = (distance >= a) & (distance < b)
             share = inside.mean() * 100
-            acc = np.mean(errors[inside] <= 0.01) * 100 if inside.any() else float("nan")
-            cells.append(f"{acc:.0f} % of {share:.0f} %")
+            accuracy = f"{np.mean(errors[inside] <= 0.01) * 100:.0f} %" if inside.any() else "—"
+            cells.append(f"{accuracy} of {share:.0f} %")
         print(f"| {choice} | " + " | ".join(cells) + " |")
     _figure(results, args, Path(args.out))
 
