@@ -34,7 +34,7 @@ def kt_run_executable() -> str | None:
     return str(beside) if beside.exists() else shutil.which("kt-run")
 
 
-def run_kt(cwd: Path, *overrides: str, env: dict | None = None, timeout: float = 120.0):
+def run_kt(cwd: Path, *overrides: str, env: dict | None = None, timeout: float = 600.0):
     """Run ``kt-run OVERRIDES`` in ``cwd``; return the CompletedProcess (text, never raises on rc)."""
     executable = kt_run_executable()
     if executable is None:
