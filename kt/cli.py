@@ -225,10 +225,10 @@ def _folder_lock(output_dir: Path):
         yield
 
 
-def _written_meanwhile(results: Path, state_before, config_hash: str) -> bool:
-    """Whether another run wrote this configuration's complete results while this one ran (two
-    sweeps over one folder): this run's would be the same, so it skips writing. Refuses if
-    another run wrote anything else there; False if the file is as this run found it."""
+def _finished_meanwhile(results: Path, state_before, config_hash: str) -> bool:
+    """True if another run wrote this configuration's complete results while this one ran (two
+    sweeps over one folder): this run's would be the same, so it skips writing. False if the file
+    is as this run found it. Another run's write of anything else refuses the run (exits)."""
     if _file_state(results) == state_before:
         return False
     if completed_config_hash(results.parent) == config_hash and _damage(results) is None:
@@ -260,9 +260,10 @@ class _BytesLogged(logging.Filter):
             if encoding in (None, "locale"):  # what open() used for the file
                 encoding = locale.getpreferredencoding(False)
             text = self.handler.format(record) + self.handler.terminator
-            self.count += len(text.encode(encoding, self.handler.errors or "strict"))
+            if self.count is not None:
+                self.count += len(text.encode(encoding, self.handler.errors or "strict"))
         except Exception:  # noqa: BLE001
-            self.count = math.nan
+            self.count = None  # unknown from now on
         return True
 
 
@@ -288,7 +289,7 @@ def _discard_unused_run_dir(output_dir: Path) -> None:
     now = log_file.stat().st_size if log_file.is_file() else None
     # Only this run wrote to the log since kt-run looked (another single run given the same
     # hydra.run.dir may have: then every line stays, this run's too).
-    alone = counter is None or now == (size or 0) + counter.count
+    alone = counter is None or (counter.count is not None and now == (size or 0) + counter.count)
     # A log there before kt-run loses only this run's lines; one this run made goes (also where
     # the folder's state is unknown and it holds no results: a run that never started). With an
     # unknown state (hydra.run.dir=${...}) beside another run's results, that run's log stays whole.
@@ -481,7 +482,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
             log.warning("%s", sentence)
         folder, text, record = twin
         with _folder_lock(output_dir):
-            if _written_meanwhile(results, state_before, config_hash):
+            if _finished_meanwhile(results, state_before, config_hash):
                 return None
             _save_record(cfg, output_dir)
             write_results_text(output_dir, text, record["rows"], config_hash,
@@ -507,7 +508,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
                           "that is not a number (an overflow in the model's arithmetic?); no results "
                           "were written")
     with _folder_lock(output_dir):  # the check and the writes as one step
-        if _written_meanwhile(results, state_before, config_hash):
+        if _finished_meanwhile(results, state_before, config_hash):
             return None
         if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
             # A damaged file (perhaps edited by hand), or not this job's interrupted write after
@@ -595,10 +596,13 @@ _JOB = threading.Lock()  # held while a job runs in this process
 
 
 def _run_job_held(cfg: DictConfig, output_dir: Path) -> Path | None:
-    """``run_job`` holding ``_JOB``. A function of its own: the joblib launcher pickles the task
-    function by value (its module name is hydra.main's wrapper), and a lock does not pickle."""
-    with _JOB:
+    """``run_job``, in a joblib worker holding ``_JOB`` (the watch of its parent exits only
+    between jobs). A function of its own: the joblib launcher pickles the task function by value
+    (its module name is hydra.main's wrapper), and a lock does not pickle."""
+    with _JOB if _WATCHED else contextlib.nullcontext():
         return run_job(cfg, output_dir)
+
+
 _WATCHED: list[int] = []  # the parent a worker's watch thread watches
 
 
@@ -746,13 +750,16 @@ def _check_overrides(args: list[str]) -> str | None:
                 continue  # inside a free mapping (conditions.*): Hydra decides
             written = override.input_line.partition("=")[2]
             made = OmegaConf.select(updated, key)
-            if (isinstance(value, (bool, int, float)) and isinstance(made, str)
+            # label=1e3 named the curve "1000.0": Hydra reads a number, the schema turns it to text.
+            # A value the user spelt (not one range() made) must read back as one of the words given.
+            if (isinstance(value, (bool, int, float)) and isinstance(made, str) and not override.is_range_sweep()
                     and made not in re.split(r"[\s,\[\]()]+", written)):
-                # label=1e3 named the curve "1000.0": Hydra reads a number, the schema turns it to text
+                kind = {bool: "a boolean", int: "an integer", float: "a number"}[type(value)]
+                plain = re.fullmatch(r"[^()\[\]'\"]+", written)  # a word or a list of words
+                quote = (f"quote it: {key}=\"{','.join(repr(word) for word in written.split(','))}\""
+                         if plain else "put each value that is text in single quotes")
                 return (f"{override.input_line} is not allowed: {key} is text, and Hydra reads {value!r} "
-                        f"there as a {type(value).__name__}, which would become {made!r}; quote "
-                        + (f"each value: {key}=\"'a','b'\"" if override.is_sweep_override()
-                           else f"it: {key}=\"'{written}'\""))
+                        f"there as {kind}, which would become {made!r}; {quote}")
     return None
 
 
@@ -1147,10 +1154,13 @@ def _check_modes(args: list[str]) -> str | None:
 def _check_launcher(args: list[str]) -> str | None:
     """One sentence if ``hydra/launcher=NAME`` (or ``hydra/sweeper=``) names a config Hydra does
     not have, or a packaged launcher whose plugin is not installed or that cannot submit from this
-    machine; Hydra would fail on each with a dump or a traceback."""
+    machine, or a ``hydra.launcher.KEY`` kt's file for that launcher lacks; Hydra would fail on
+    each with a dump or a traceback."""
     import importlib
     import shutil
     from importlib.resources import files
+
+    import yaml
 
     for arg in args:  # a mistyped name (jobilb) or a plugin not installed (optuna): Hydra's dump
         key, _, name = arg.partition("=")
@@ -1162,8 +1172,7 @@ def _check_launcher(args: list[str]) -> str | None:
                         f"{', '.join(options)} (another needs its Hydra plugin installed)")
         if key == "hydra/launcher" and not _config_dirs(args)[0]:  # kt's own file, every key listed
             path = files("kt.conf") / "hydra" / "launcher" / f"{name}.yaml"
-            keys = [line.split(":", 1)[0] for line in path.read_text().splitlines()
-                    if ":" in line and line[:1].isalpha()] if path.is_file() else []
+            keys = list(yaml.safe_load(path.read_text())) if path.is_file() else []
             for other in args:  # hydra.launcher.n_job=2: Hydra's "not in JobLibLauncherConf" dump
                 setting = other.partition("=")[0]
                 if keys and setting.startswith("hydra.launcher.") and setting.split(".")[2] not in keys:
@@ -1210,14 +1219,21 @@ def run_main() -> None:
                or _check_output_dir(args) or _check_single_preset(args))
     if message:
         _fail(message)
-    signal.signal(signal.SIGTERM, _stop)  # kill PID: as Ctrl-C, so a sweep's workers stop too
+    signal.signal(signal.SIGTERM, _stop)  # kill PID: as Ctrl-C, so joblib's workers stop too
     try:
         _hydra_entry()
     except KeyboardInterrupt:
         # Results are written whole at a job's end, so an interrupted job left none.
         stopped = "terminated" if _STOPPED else "interrupted"
-        print(f"kt-run: {stopped}; jobs that had not finished wrote no results", file=sys.stderr)
+        launcher = next((a.partition("=")[2] for a in args if a.startswith("hydra/launcher=")), "")
+        if _STOPPED and launcher.startswith(("submitit", "ray")):  # Ctrl-C reaches their jobs, kill PID not
+            print(f"kt-run: {stopped}; the jobs {launcher} had started keep running and write their "
+                  "results (stop them with Ctrl-C, kill of the process group, or scancel)", file=sys.stderr)
+        else:
+            print(f"kt-run: {stopped}; jobs that had not finished wrote no results", file=sys.stderr)
         raise SystemExit(128 + (_STOPPED[0] if _STOPPED else signal.SIGINT)) from None
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not while the interpreter shuts down
 
 
 def plot_main() -> None:

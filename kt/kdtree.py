@@ -28,7 +28,9 @@ compiled function: ``tree = (coords, bxy, bid, nodes, split, state, axes)``.
   ``w = cos y - sin x``, its axes the principal axes of the node's first points (fixed when the
   node is made; later points only widen it).
 - ``state`` (7,) int64: ``[n_points, n_nodes, max_depth, rebuild_depth, n_blocks, free_block,
-  free_nodes]``: ``n_nodes`` and ``n_blocks`` count the rows ever used; a rebuilt subtree's nodes
+  free_nodes]``: ``max_depth`` is the deepest leaf made since the last rebuild of the whole tree
+  (a subtree's rebuild does not lower it); a path deeper than ``rebuild_depth`` is rebuilt
+  (``_rebalance``). ``n_nodes`` and ``n_blocks`` count the rows ever used; a rebuilt subtree's nodes
   go on a free list of pairs (a node's children are always rows ``left, left + 1``) linked through
   ``head``, its blocks on the free list of blocks.
 - ``axes``: the tuple ``(0, ..., dim - 1)``. Its length is part of the tree's type, so every
@@ -483,7 +485,7 @@ def _shuffled(n):
 
 @njit(cache=True)
 def _rebuild(coords, bxy, bid, nodes, split, state, axes):
-    """Re-insert every point in a shuffled order into fresh arrays' rows (the whole tree)."""
+    """Re-insert every point in a shuffled order, the whole tree anew from its arrays' first rows."""
     n = state[N_POINTS]
     _new_leaf(nodes, split, 0, coords.shape[1])
     state[N_NODES] = 1
@@ -493,9 +495,9 @@ def _rebuild(coords, bxy, bid, nodes, split, state, axes):
     state[FREE_NODES] = -1
     for j in _shuffled(n):
         _descend_and_add(coords, bxy, bid, nodes, split, state, j, axes)
-    _sort_duplicate_leaves(bid, nodes, 0)
-    if state[MAX_DEPTH] > STACK_SIZE // 2 - 4:  # the queries' stacks hold STACK_SIZE levels
+    if state[MAX_DEPTH] > STACK_SIZE // 2 - 4:  # the queries' stacks (and the walk below) hold
         raise RuntimeError("k-d tree: a rebuild left the tree deeper than its search stack")
+    _sort_duplicate_leaves(bid, nodes, 0)
 
 
 @njit(cache=True)
@@ -602,7 +604,8 @@ def _rebalance(coords, bxy, bid, nodes, split, state, axes, point):
     path, and rebuilding all of the tree there cost O(n) every thousand inserts, 10^5 points on
     a line 26 s). Falls back to rebuilding the whole tree."""
     n = state[N_POINTS]
-    # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that.
+    # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that. The
+    # limit grows with n, so the path may be within the new one (then nothing is rebuilt).
     limit = min(max(48, 4 * int(np.log2(n + 1)) + 16), STACK_SIZE // 2 - 4)  # knn pushes two a level
     state[REBUILD_DEPTH] = limit
     path = np.empty(STACK_SIZE, dtype=np.int64)

@@ -195,8 +195,8 @@ def learning_curves(frame, experiment, title, robot=None, labels=None, colors=No
     ax.grid(alpha=0.3)
     # Inside, where it covers the least of the curves (low curves ended under a fixed lower right).
     where = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncols=columns) if many else dict(loc="best")
-    units = [text for mark, text in (("@", "@T: transfer at T s"), ("thr=", "thr in m"))
-             if any(mark in label for label in labels)]
+    units = [text for mark, text in ((r"@\d", "@T: transfer at T s"), (r"thr=\d", "thr in m"))
+             if any(re.search(mark, label) for label in labels)]
     ax.legend(title=_band_title(counts) + ("\n" + ", ".join(units) if units else ""),
               fontsize="small", title_fontsize="small", **where)
     return figure

@@ -821,10 +821,10 @@ def _claim_fig4_degrades(frame, experiment="fig4"):
     below = after[after["mean"] < 0]
     crossing = float(below["time"].iloc[0]) if len(below) else None
     # The mean's first dip can be noise (-0.0003 at 1980 s): say when it is beyond 2 paired s.e.
-    clear = after[after["mean"] + TIE_SE * after["se"].fillna(0.0) < 0]
+    clear = after[after["mean"] + TIE_SE * after["se"] < 0]  # none without an s.e. (one seed)
     final = _final(frame, experiment, label)
     when = "never" if crossing is None else f"{crossing:g} s"
-    if crossing is not None:
+    if crossing is not None and after["se"].notna().any():
         when += f" (by more than {TIE_SE:g} s.e. from {float(clear['time'].iloc[0]):g} s)" if len(clear) else \
             f" (never by more than {TIE_SE:g} s.e.)"
     text = f"{label} first below scratch: {when}; final ({final.time:g} s): {_fmt_paired(final)}"
@@ -955,10 +955,18 @@ def _claim_tiny_threshold(frame):
         raise _Missing("fig5 has no threshold above 0.001 m")
     lift = _lift(frame, "fig5", tiny)
     against = {t: _paired(frame, "fig5", tiny, lift.time, lab) for t, lab in others.items()}
-    # "Small" read as claim e' reads "slight": at most SLIGHT of each larger threshold's lift.
-    ratios = {t: lift.mean / _lift(frame, "fig5", lab).mean for t, lab in others.items()}
+    # "Small" read as claim e' reads "slight": at most SLIGHT of each larger threshold's lift
+    # (a larger threshold that does not lift leaves no ratio, and no "small" either).
+    ratios = {}
+    for t, lab in others.items():
+        other = _try(lambda lab=lab: _lift(frame, "fig5", lab).mean)
+        ratios[t] = lift.mean / other if isinstance(other, float) and other > 0 else math.nan
+
+    def share(t):
+        return f"{ratios[t]:.0%} of its lift" if math.isfinite(ratios[t]) else "its lift is not positive"
+
     text = f"lift {_fmt_paired(lift)}; " + "; ".join(
-        f"vs {t:g} m: {_fmt_paired(p)} ({ratios[t]:.0%} of its lift)" for t, p in against.items())
+        f"vs {t:g} m: {_fmt_paired(p)} ({share(t)})" for t, p in against.items())
     return text, (lift.mean > 0 and all(p.mean < 0 for p in against.values())
                   and all(0 < r <= SLIGHT for r in ratios.values()))
 

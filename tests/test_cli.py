@@ -1111,11 +1111,14 @@ def test_a_number_where_text_is_meant_is_refused_unless_it_reads_back_the_same()
     from kt import cli
 
     assert cli._check_overrides(["label=1e3"]) == (
-        "label=1e3 is not allowed: label is text, and Hydra reads 1000.0 there as a float, which "
+        "label=1e3 is not allowed: label is text, and Hydra reads 1000.0 there as a number, which "
         "would become '1000.0'; quote it: label=\"'1e3'\"")
-    assert "there as a bool" in cli._check_overrides(["label=true"])
-    assert "quote each value" in cli._check_overrides(["-m", "label=1e3,b"])
-    for same in (["label=5"], ["label=0.5"], ["label='1e3'"], ["-m", "label=0.5,b"], ["transfer.filter=none"]):
+    assert "there as a boolean" in cli._check_overrides(["label=true"])
+    assert cli._check_overrides(["-m", "label=1e3,b"]).endswith("quote it: label=\"'1e3','b'\"")
+    assert cli._check_overrides(["-m", "label=choice(1e3,b)"]).endswith("put each value that is text in single quotes")
+    for same in (["label=5"], ["label=0.5"], ["label='1e3'"], ["-m", "label=0.5,b"], ["transfer.filter=none"],
+                 ["-m", "label=range(3)"], ["-m", "label=choice(1,2)"]):  # range(3) reads back '0', '1', '2'
+
         assert cli._check_overrides(same) is None, same
 
 
@@ -1125,7 +1128,8 @@ def test_a_launcher_key_kt_s_file_lacks_and_conditions_without_a_preset_are_one_
 
     assert cli._check_launcher(["-m", "hydra/launcher=joblib", "hydra.launcher.n_job=2"]).startswith(
         "hydra.launcher.n_job=2 is not allowed: the joblib launcher has no key n_job (its keys: n_jobs, ")
-    for fine in (["hydra.launcher.n_jobs=2"], ["hydra.launcher.verbose=1"], ["+hydra.launcher.extra=1"]):
+    for fine in (["hydra.launcher.n_jobs=2"], ["hydra.launcher.verbose=1"], ["+hydra.launcher.extra=1"],
+                 ["hydra.launcher._target_=hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"]):
         assert cli._check_launcher(["-m", "hydra/launcher=joblib", *fine]) is None, fine
     assert cli._check_launcher(["-m", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=3"]) is None
     assert cli._check_overrides(["conditions.x=1"]).startswith(

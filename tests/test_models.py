@@ -112,8 +112,13 @@ def test_a_leaf_of_duplicates_is_in_index_order_after_a_rebuild():
     points = np.vstack([np.zeros((300, 2)), np.stack([t, t], axis=1)])
     model = filled(points)
     assert model.state_[kdtree.REBUILD_DEPTH] > 48, "the sorted line never triggered a rebuild"
-    nodes = model.tree_[3]
-    leaves = [i for i in range(int(model.state_[kdtree.N_NODES])) if nodes[i, kdtree.LEFT] == -1]
+    nodes, leaves, stack = model.tree_[3], [], [0]
+    while stack:  # the tree's leaves (rows on the free list are no leaves)
+        node = stack.pop()
+        if nodes[node, kdtree.LEFT] == -1:
+            leaves.append(node)
+        else:
+            stack += [nodes[node, kdtree.LEFT], nodes[node, kdtree.RIGHT]]
     assert any(nodes[i, kdtree.FLAGS] == kdtree.SAME and nodes[i, kdtree.COUNT] >= 300 for i in leaves)
     assert_tree_invariants(model)
     idx, _ = tree_knn(model, np.array([-0.5, 0.0]), 5)

@@ -1361,6 +1361,11 @@ def test_claim_o_reads_a_small_improvement_as_at_most_half_each_larger_threshold
     assert claim.verdict == ("reproduced" if verdict else "not reproduced"), claim.measured
     assert f"vs 0.005 m: -{0.301 - tiny - 0.001:.3f}" in claim.measured
     assert f"({(tiny + 0.001) / 0.301:.0%} of its lift)" in claim.measured
+    # A larger threshold that does not lift leaves no ratio (a division by zero stopped kt-plot).
+    write_fig5(tmp_path / "flat", {"lpa@900 thr=0.001": tiny, "lpa@900 thr=0.005": 0.30, "lpa@900 thr=0.02": -0.05})
+    claim = claims(load_all([tmp_path / "flat"]))["o"]
+    assert claim.verdict == "not reproduced" and "vs 0.02 m: " in claim.measured
+    assert "(its lift is not positive)" in claim.measured
 
 
 def test_fig5_panels_below_show_each_threshold_less_0_005_m_paired_by_seed(tmp_path):
