@@ -1137,6 +1137,17 @@ def test_a_launcher_key_kt_s_file_lacks_and_conditions_without_a_preset_are_one_
     assert cli._check_overrides(["experiment=fig3a", "conditions.pa@60.seed=1"]) is None
 
 
+def run_patched(cwd, args, patch: str) -> dict:
+    """One kt-run through ``DRIVER`` in ``cwd`` (``hydra.run.dir`` ``cwd/run``), with ``patch``
+    (code) run after ``import kt.cli``: {returncode, stdout, stderr}."""
+    driver = DRIVER.replace("import kt.cli\n", "import kt.cli\n" + textwrap.dedent(patch))
+    payload = json.dumps([{"cwd": str(cwd), "args": [*args, f"hydra.run.dir={cwd / 'run'}"]}])
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run([sys.executable, "-c", driver], input=payload, capture_output=True,
+                          text=True, env={**env, "KT_NO_PROGRESS": "1"}, timeout=300)
+    return json.loads(done.stdout.splitlines()[-1])[0]
+
+
 def test_a_refused_run_keeps_log_lines_another_run_wrote_meanwhile(tmp_path):
     """Two single runs given one hydra.run.dir: the refused one truncated kt-run.log to its size
     before Hydra started, cutting the other run's lines (or deleted the log it had not made)."""
@@ -1144,19 +1155,14 @@ def test_a_refused_run_keeps_log_lines_another_run_wrote_meanwhile(tmp_path):
     log = tmp_path / "run" / "kt-run.log"
     before = log.read_text()
     assert "seed 1: reaching rate" in before
-    driver = DRIVER.replace("import kt.cli\n", "import kt.cli\n" + textwrap.dedent("""\
+    result = run_patched(tmp_path, ("seed=0", *SMALL), """\
         real = kt.cli.completed_config_hash
         def meanwhile(folder):  # another run logs a line while this one checks the folder
             with open(os.path.join(folder, "kt-run.log"), "a") as handle:
                 handle.write("another run's line\\n")
             return real(folder)
         kt.cli.completed_config_hash = meanwhile
-        """))
-    payload = json.dumps([{"cwd": str(tmp_path), "args": ["seed=0", *SMALL, f"hydra.run.dir={tmp_path / 'run'}"]}])
-    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-c", driver], input=payload, capture_output=True,
-                          text=True, env={**env, "KT_NO_PROGRESS": "1"}, timeout=300)
-    (result,) = json.loads(done.stdout.splitlines()[-1])
+        """)
     assert result["returncode"] == 2 and "already holds results of a different configuration" in result["stderr"]
     assert log.read_text().startswith(before + "another run's line\n")
     # Alone, a refused run still takes out exactly its own lines.
@@ -1175,7 +1181,7 @@ def test_results_another_run_wrote_meanwhile_are_kept_and_this_configuration_s_c
     other.mkdir()
     assert run_driver([(other, (f"seed={other_seed}", *SMALL))])[0].returncode == 0
     written = {name: (other / "run" / name).read_bytes() for name in ("results.csv", "results.json")}
-    driver = DRIVER.replace("import kt.cli\n", "import kt.cli\n" + textwrap.dedent(f"""\
+    result = run_patched(tmp_path, ("seed=0", *SMALL), f"""\
         import kt.experiment, shutil
         real = kt.experiment.run
         def meanwhile(settings, **kwargs):  # another run finishes this folder while this one runs
@@ -1184,12 +1190,7 @@ def test_results_another_run_wrote_meanwhile_are_kept_and_this_configuration_s_c
                 shutil.copy({str(other / 'run')!r} + "/" + name, {str(tmp_path / 'run')!r} + "/" + name)
             return rows
         kt.experiment.run = meanwhile
-        """))
-    payload = json.dumps([{"cwd": str(tmp_path), "args": ["seed=0", *SMALL, f"hydra.run.dir={tmp_path / 'run'}"]}])
-    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-c", driver], input=payload, capture_output=True,
-                          text=True, env={**env, "KT_NO_PROGRESS": "1"}, timeout=300)
-    (result,) = json.loads(done.stdout.splitlines()[-1])
+        """)
     if skipped:
         assert result["returncode"] == 0, result
         assert "(written by another run while this one ran)" in (tmp_path / "run" / "kt-run.log").read_text()

@@ -317,6 +317,19 @@ def test_kill_9_of_the_process_group_then_rerun_completes_identically(tmp_path, 
     assert not list(sweep.glob(f"{LEDGER_PREFIX}*")), "a progress ledger was left behind"
 
 
+def assert_process_group_ends(process, seconds=30):
+    """The sweep's processes (workers, loky's resource tracker) are gone within ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(process.pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGKILL)
+    pytest.fail(f"a process of the stopped sweep was still running {seconds} s later")
+
+
 def test_ctrl_c_of_a_joblib_sweep_is_one_line_and_the_rerun_completes_identically(tmp_path,
                                                                                  reference):
     """Ctrl-C reaches the whole process group: the workers leave it to the parent (now and then
@@ -340,15 +353,7 @@ def test_ctrl_c_of_a_joblib_sweep_is_one_line_and_the_rerun_completes_identicall
     assert process.returncode == 130, output[-2000:]
     assert "kt-run: interrupted; jobs that had not finished wrote no results" in output
     assert "Traceback" not in output and "KeyboardInterrupt" not in output, output[-3000:]
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:  # the workers and loky's resource tracker are gone
-        try:
-            os.killpg(process.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        pytest.fail("a process of the interrupted sweep is still running")
+    assert_process_group_ends(process)
     for path in sweep.glob("*/results.csv"):
         assert len(read_results(path)) == ROWS
     kt(tmp_path, sweep, "seed=range(6)")
@@ -377,16 +382,7 @@ def test_killing_only_kt_run_of_a_joblib_sweep_leaves_no_worker_and_the_rerun_co
         assert process.returncode == 143, output[-2000:]
         assert "kt-run: terminated; jobs that had not finished wrote no results" in output
         assert "Traceback" not in output, output[-3000:]
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:  # the workers and loky's resource tracker are gone
-        try:
-            os.killpg(process.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        os.killpg(process.pid, signal.SIGKILL)
-        pytest.fail("a process of the stopped sweep was still running 30 s later")
+    assert_process_group_ends(process)
     for path in sweep.glob("*/results.csv"):
         assert len(read_results(path)) == ROWS
     assert not list(sweep.glob("*/.results.csv-*.tmp"))
