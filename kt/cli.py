@@ -1219,8 +1219,9 @@ def run_main() -> None:
                or _check_output_dir(args) or _check_single_preset(args))
     if message:
         _fail(message)
-    signal.signal(signal.SIGTERM, _stop)  # kill PID: as Ctrl-C, so joblib's workers stop too
-    try:
+    main = threading.current_thread() is threading.main_thread()  # where signals can be handled
+    previous = signal.signal(signal.SIGTERM, _stop) if main else None  # kill PID: as Ctrl-C, so
+    try:  # joblib's workers stop too
         _hydra_entry()
     except KeyboardInterrupt:
         # Results are written whole at a job's end, so an interrupted job left none.
@@ -1233,7 +1234,8 @@ def run_main() -> None:
             print(f"kt-run: {stopped}; jobs that had not finished wrote no results", file=sys.stderr)
         raise SystemExit(128 + (_STOPPED[0] if _STOPPED else signal.SIGINT)) from None
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not while the interpreter shuts down
+        if main:  # not while the interpreter shuts down
+            signal.signal(signal.SIGTERM, previous)
 
 
 def plot_main() -> None:
