@@ -238,6 +238,16 @@ def _finished_meanwhile(results: Path, state_before, config_hash: str) -> bool:
           "it (choose another hydra.run.dir / hydra.sweep.dir)", error=OutputExists)
 
 
+def _unused_name(path: Path) -> Path:
+    """``path``, or ``path-2``, ``path-3``, ... if taken: a second file kept in the same second
+    replaced the first."""
+    candidate, n = path, 1
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.name}-{n}")
+    return candidate
+
+
 def _refuse_existing(output_dir: Path, message: str) -> None:
     """Refuse a run into a folder whose results are not its own; a single run leaves the folder
     as it found it (its log lines go too)."""
@@ -513,7 +523,7 @@ def run_job(cfg: DictConfig, output_dir: Path) -> Path | None:
         if suspect is not None and not same_cells(suspect, results_text(rows).encode())[0]:
             # A damaged file (perhaps edited by hand), or not this job's interrupted write after
             # all (a copied file with the same label, seed and length): kept beside the new results.
-            kept = results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}")
+            kept = _unused_name(results.with_name(f"{RESULTS_NAME}.kept-{time.strftime('%Y%m%d-%H%M%S')}"))
             os.replace(results, kept)
             log.warning("%s held other rows than this configuration gives%s: kept as %s", results,
                         "" if damage is not None else ", so it was not this job's interrupted write",

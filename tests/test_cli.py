@@ -1198,3 +1198,16 @@ def test_results_another_run_wrote_meanwhile_are_kept_and_this_configuration_s_c
         assert result["returncode"] == 2, result
         assert "was written by another run while this one ran; refusing to overwrite it" in result["stderr"]
     assert {name: (tmp_path / "run" / name).read_bytes() for name in written} == written
+
+
+def test_a_kept_file_never_replaces_one_kept_before_in_the_same_second(tmp_path):
+    """Kept files were named to the second: a second damaged file kept in that second replaced
+    the first (a probe)."""
+    from kt.cli import _unused_name
+
+    first = tmp_path / "results.csv.kept-20261217-061900"
+    assert _unused_name(first) == first
+    first.write_text("first")
+    assert _unused_name(first) == tmp_path / "results.csv.kept-20261217-061900-2"
+    (tmp_path / "results.csv.kept-20261217-061900-2").write_text("second")
+    assert _unused_name(first).name == "results.csv.kept-20261217-061900-3"
