@@ -115,6 +115,7 @@ def prepare(frame: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         frame["source_file"] = "<memory>"
     notes = []
     frame = _separate_configurations(frame, notes)
+    _note_unnamed_differences(frame, notes)
     frame["tolerance"] = _recorded_tolerance(frame)
     off = frame[frame["experiment"].isin(list(PAPER_ROBOTS)) & frame["tolerance"].notna()
                 & (frame["tolerance"] != PAPER_TOLERANCE)]
@@ -260,6 +261,31 @@ def _separate_configurations(frame: pd.DataFrame, notes: list) -> pd.DataFrame:
     if renamed:
         frame["label"] = [renamed.get(source, label) for source, label in zip(frame["source_file"], frame["label"])]
     return frame
+
+
+def _note_unnamed_differences(frame: pd.DataFrame, notes: list) -> None:
+    """Note the labels of one (experiment, robot) whose runs differ in a key outside the transfer
+    that no label names (scratch explored with explorer.noise=0.1, lpa@120 with 0.05): a figure
+    and a table set them side by side as if the transfer were all that differed."""
+    if "settings" not in frame.columns:
+        return
+    files = frame.drop_duplicates("source_file")
+    for (experiment, robot), group in files.groupby(["experiment", "robot"]):
+        seen = {}  # key -> {label: {value as JSON}}
+        for label, text in zip(group["label"], group["settings"].fillna("")):
+            if not text:
+                continue
+            for key, value in {**UNRECORDED_DEFAULTS, **json.loads(text)}.items():
+                if not key.startswith(("transfer.", "schedule.transfer_at")) and key not in SAME_CURVE_KEYS \
+                        and f"{key}=" not in label:  # a variant's label names its key
+                    seen.setdefault(key, {}).setdefault(label, set()).add(json.dumps(value, sort_keys=True))
+        for key, per_label in sorted(seen.items()):
+            if len(per_label) > 1 and len(set.union(*per_label.values())) > 1:
+                shown = "; ".join(f"{label}: {', '.join(_setting(json.loads(v)) for v in sorted(values))}"
+                                  for label, values in sorted(per_label.items()))
+                notes.append(f"{experiment} / {robot}: its labels differ in {key} ({shown}), which no "
+                             "label names: its figure and table set them side by side as if only the "
+                             "transfer differed")
 
 
 def _lengths_line_up(frame, parsed: dict) -> bool:

@@ -1397,3 +1397,15 @@ def test_a_run_without_recorded_settings_beside_runs_with_them_is_noted(tmp_path
     assert set(frame["label"]) == {"lpa@120"}
     assert notes == ["custom / lpa@120: 1 of 3 runs recorded no settings (no results.json), so kt-plot "
                      "cannot tell whether they share the others' configuration; they are one curve with them"]
+
+
+def test_labels_that_differ_in_a_key_no_label_names_are_noted(tmp_path):
+    """scratch explored with explorer.noise=0.1 beside lpa@120 with 0.05: one figure, plain labels,
+    no word (a probe); a variant whose label names its key is no such case."""
+    for label, noise in (("scratch", 0.1), ("lpa@120", 0.05), ("lpa@120 explorer.noise=0.2", 0.2)):
+        write_results(tmp_path / label.replace(" ", "_"), rows_for("custom", label, 0, scratch_rate),
+                      meta={"settings": {"explorer.noise": noise, "transfer.method": "lpa"}})
+    _, notes = report.prepare(load_all([tmp_path]))
+    assert notes == ["custom / two_link: its labels differ in explorer.noise (lpa@120: 0.05; scratch: 0.1), "
+                     "which no label names: its figure and table set them side by side as if only the "
+                     "transfer differed"]
