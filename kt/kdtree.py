@@ -602,7 +602,7 @@ def _rebalance(coords, bxy, bid, nodes, split, state, axes, point):
     """Bring the path to ``point``, deeper than the limit, back within it by rebuilding the
     smallest subtree on that path whose rebuild does so (a scapegoat: sorted input deepens one
     path, and rebuilding all of the tree there cost O(n) every thousand inserts: 2x10^5 points
-    on a line took 15 s, scripts/sorted_input.py). Falls back to rebuilding the whole tree."""
+    on a line took 9-15 s, scripts/sorted_input.py). Falls back to rebuilding the whole tree."""
     n = state[N_POINTS]
     # A balanced tree of n points has depth about log2(n / LEAF_SIZE); allow four times that. The
     # limit grows with n, so the path may be within the new one (then nothing is rebuilt).
