@@ -708,8 +708,9 @@ def _check_overrides(args: list[str]) -> str | None:
             return (f"{override.input_line} sweeps over several values, which needs -m (kt-run -m "
                     f"{shlex.quote(override.input_line)} ...: one job per value); a list value is "
                     f"written key=[a,b]")
-        if (key.split(".")[0] == "conditions" and override.type.name == "CHANGE" and not extra
-                and "experiment" not in _chosen_options(args)):  # Hydra: "Key 'x' is not in struct"
+        if (key.split(".")[0] == "conditions" and not extra and "experiment" not in _chosen_options(args)
+                and (override.type.name == "CHANGE"  # Hydra: "Key 'x' is not in struct"
+                     or not any(a.startswith("condition=") for a in args))):  # +conditions.x: unused
             return (f"{override.input_line} is not allowed: conditions holds a preset's named "
                     "conditions, and no preset is chosen; choose one with experiment=NAME "
                     "condition=NAME, or set the keys themselves (transfer=pa schedule.transfer_at=60)")

@@ -1135,6 +1135,8 @@ def test_a_launcher_key_kt_s_file_lacks_and_conditions_without_a_preset_are_one_
     assert cli._check_overrides(["conditions.x=1"]).startswith(
         "conditions.x=1 is not allowed: conditions holds a preset's named conditions, and no preset is chosen")
     assert cli._check_overrides(["experiment=fig3a", "conditions.pa@60.seed=1"]) is None
+    assert cli._check_overrides(["+conditions.x=1"]).startswith("+conditions.x=1 is not allowed")  # unused
+    assert cli._check_overrides(["+conditions.mine={transfer:{method:pa}}", "condition=mine"]) is None
 
 
 def run_patched(cwd, args, patch: str) -> dict:
