@@ -170,6 +170,7 @@ SAME_CURVE_KEYS = frozenset({"schedule.duration"})
 # Keys a run records only when set away from their default: a run without one has the default
 # (results.json of a run with kt's nearest-neighbour model holds no explorer.model_class).
 UNRECORDED_DEFAULTS = {"explorer.model_class": None}
+_CLASS_DEFAULT = "\x00default"  # a class's parameter no config of the run set (no YAML value is this)
 # (prefix of a class's parameters, the key naming the class) in the recorded settings.
 PARAMETER_KEYS = (("explorer.model_params.", "explorer.model_class"), ("transfer.map_params.", "transfer.map_class"))
 
@@ -307,9 +308,6 @@ def _lengths_line_up(frame, parsed: dict) -> bool:
                 np.isclose(t[:, None], longest[None, :], rtol=0, atol=_TOL).any(axis=1).all() for t in found):
             return False
     return True
-
-
-_CLASS_DEFAULT = "\x00default"  # a class's parameter no config of the run set (no YAML value is this)
 
 
 def _setting(value) -> str:
