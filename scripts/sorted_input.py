@@ -43,7 +43,8 @@ def main(argv=None) -> None:
             model = NearestNeighbourInverse()
             start = time.perf_counter()
             for s in range(0, args.n, 1000):  # as explore() does: a batch per interval
-                model.partial_fit(np.zeros((len(points[s:s + 1000]), 1)), points[s:s + 1000])
+                batch = points[s:s + 1000]
+                model.partial_fit(np.zeros((len(batch), 1)), batch)
             times.append(time.perf_counter() - start)
         median = float(np.median(times))
         base = base or median
