@@ -721,7 +721,7 @@ def _check_overrides(args: list[str]) -> str | None:
         plain_parameter = _plain_parameter_override(override, extra, args)
         if plain_parameter:
             return plain_parameter
-        if override.type.name != "CHANGE":
+        if override.type.name not in ("CHANGE", "FORCE_ADD"):  # ++key=VALUE sets a key as key= does
             continue
         if override.is_interval_sweep():  # the basic sweeper: "does not support sweep type", a traceback
             return (f"{override.input_line} is not allowed: interval() sweeps need a sweeper that "
@@ -767,7 +767,8 @@ def _check_overrides(args: list[str]) -> str | None:
                     and made not in re.split(r"[\s,\[\]()]+", written)):
                 kind = {bool: "a boolean", int: "an integer", float: "a number"}[type(value)]
                 plain = re.fullmatch(r"[^()\[\]'\"]+", written)  # a word or a list of words
-                quote = (f"quote it: {key}=\"{','.join(repr(word) for word in written.split(','))}\""
+                plus = "+" * (len(override.input_line) - len(override.input_line.lstrip("+")))  # ++label=
+                quote = (f"quote it: {plus}{key}=\"{','.join(repr(word) for word in written.split(','))}\""
                          if plain else "put each value that is text in single quotes")
                 return (f"{override.input_line} is not allowed: {key} is text, and Hydra reads {value!r} "
                         f"there as {kind}, which would become {made!r}; {quote}")

@@ -1114,11 +1114,12 @@ def test_a_number_where_text_is_meant_is_refused_unless_it_reads_back_the_same()
         "label=1e3 is not allowed: label is text, and Hydra reads 1000.0 there as a number, which "
         "would become '1000.0'; quote it: label=\"'1e3'\"")
     assert "there as a boolean" in cli._check_overrides(["label=true"])
+    assert cli._check_overrides(["++label=1e3"]).endswith("quote it: ++label=\"'1e3'\"")  # was not checked
+    assert cli._check_overrides(["++schedule.duration=abc"]).startswith("schedule.duration='abc' is not allowed")
     assert cli._check_overrides(["-m", "label=1e3,b"]).endswith("quote it: label=\"'1e3','b'\"")
     assert cli._check_overrides(["-m", "label=choice(1e3,b)"]).endswith("put each value that is text in single quotes")
     for same in (["label=5"], ["label=0.5"], ["label='1e3'"], ["-m", "label=0.5,b"], ["transfer.filter=none"],
-                 ["-m", "label=range(3)"], ["-m", "label=choice(1,2)"]):  # range(3) reads back '0', '1', '2'
-
+                 ["-m", "label=range(3)"], ["-m", "label=choice(1,2)"], ["++label=x"]):  # range(3) reads back '0', '1', '2'
         assert cli._check_overrides(same) is None, same
 
 
