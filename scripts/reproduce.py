@@ -68,22 +68,24 @@ def run_presets(commands: dict, slots: int, env=None, poll: float = 0.05) -> tup
     return seconds, failure
 
 
-def _hydra_path_problem(path: str) -> str | None:
-    """What Hydra's override grammar would make of ``hydra.sweep.dir=PATH`` other than PATH: a
-    ``${...}`` it resolves (``${now:%H}`` ran every job in another folder than kt-plot read), a
-    comma it sweeps over, a character it refuses (``=``, a quote, brackets)."""
+def _sweep_dir_override(path: str) -> str:
+    """``hydra.sweep.dir=PATH`` as Hydra's override grammar reads back as PATH: unquoted when it
+    can, else in quotes (a comma would make a sweep, brackets or ``'`` cannot be read unquoted).
+    ValueError for a ``${...}``, which Hydra resolves even in quotes (``${now:%H}`` ran every job
+    in another folder than kt-plot read)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     if "${" in path:
-        return "it holds ${...}, which Hydra resolves as an interpolation"
-    try:
-        value = OverridesParser.create().parse_overrides([f"hydra.sweep.dir={path}"])[0].value()
-    except Exception:
-        return ("Hydra's override grammar cannot read it unquoted as one folder name (characters "
-                "such as ~ # ! = ( ) [ ] { } quotes & ; ^ < >, or letters outside ASCII)")
-    if value != path:
-        return "Hydra reads it as something else than one folder name (a comma makes a sweep)"
-    return None
+        raise ValueError("it holds ${...}, which Hydra resolves as an interpolation")
+    parser = OverridesParser.create()
+    for written in (path, f"'{path}'", f'"{path}"'):
+        try:
+            if parser.parse_overrides([f"hydra.sweep.dir={written}"])[0].value() == path:
+                return f"hydra.sweep.dir={written}"
+        except Exception:  # noqa: BLE001 - Hydra's grammar refuses it this way; try the next
+            continue
+    raise ValueError("Hydra's override grammar cannot read it as one folder name, quoted or not "
+                     "(it holds both kinds of quote)")
 
 
 def main(argv=None) -> int:
@@ -96,17 +98,18 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
     out = Path(args.out)
-    problem = _hydra_path_problem(str(out / "runs" / "fig3a"))
-    if problem:
-        parser.error(f"--out {args.out!r} is not allowed: {problem}; choose a folder name without it")
+    try:
+        sweep_dirs = {p: _sweep_dir_override(str(out / "runs" / p)) for p in PRESETS}
+    except ValueError as problem:
+        parser.error(f"--out {args.out!r} is not allowed: {problem}; choose another folder")
     env = dict(os.environ, KT_NO_PROGRESS="1")
     started = time.perf_counter()
     presets = [p for p in LONGEST_FIRST if p in args.only]
     slots = min(args.jobs, len(presets))
     workers = args.jobs // slots
     launcher = ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={workers}"] if workers > 1 else []
-    commands = {p: [_kt("kt-run"), "-m", f"experiment={p}", *launcher,
-                    f"hydra.sweep.dir={out / 'runs' / p}"] for p in presets}
+    commands = {p: [_kt("kt-run"), "-m", f"experiment={p}", *launcher, sweep_dirs[p]]
+                for p in presets}
     try:
         seconds, failure = run_presets(commands, slots, env)
     except KeyboardInterrupt:

@@ -66,11 +66,21 @@ def test_ctrl_c_stops_the_running_presets(reproduce, monkeypatch):
 
 
 @pytest.mark.parametrize("out, said", [("/tmp/x/${now:%H}", "Hydra resolves as an interpolation"),
-                                       ("/tmp/a,b", "a comma makes a sweep"),
-                                       ("/tmp/it's", "cannot read it unquoted as one folder name")])
+                                       ("/tmp/it's \"both\"", "it holds both kinds of quote")])
 def test_an_out_hydra_would_read_as_something_else_is_refused_before_any_run(reproduce, out, said, capsys):
     """--out '/tmp/x/${now:%H}' ran every job in /tmp/x/02/runs, then kt-plot found no results."""
     with pytest.raises(SystemExit) as exit:
         reproduce.main(["--out", out])
     assert exit.value.code == 2 and said in capsys.readouterr().err
-    assert reproduce._hydra_path_problem("/tmp/a b/runs/fig3a") is None
+
+
+def test_an_out_with_a_comma_brackets_or_a_quote_is_quoted_and_the_runs_land_there(reproduce, kt_run, tmp_path):
+    """--out /tmp/a,b was refused (Hydra sweeps over a comma), as were brackets and ': quoted now."""
+    assert reproduce._sweep_dir_override("/tmp/a b/runs/fig3a") == "hydra.sweep.dir=/tmp/a b/runs/fig3a"
+    assert reproduce._sweep_dir_override("/tmp/it's") == "hydra.sweep.dir=\"/tmp/it's\""
+    sweep = tmp_path / "a,b (c) [d]" / "runs" / "fig3a"
+    run = kt_run(tmp_path, "-m", reproduce._sweep_dir_override(str(sweep)), "schedule.duration=40",
+                 "schedule.transfer_at=20", "seed=0,1")
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.parent.name for p in sweep.glob("*/results.csv")) == [
+        "schedule.duration=40,schedule.transfer_at=20,seed=0", "schedule.duration=40,schedule.transfer_at=20,seed=1"]
