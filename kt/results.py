@@ -14,11 +14,15 @@ import hashlib
 import io
 import json
 import math
+import multiprocessing
 import os
+import sys
 import tempfile
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 RESULTS_NAME = "results.csv"
@@ -194,14 +198,11 @@ def read_results(path) -> pd.DataFrame:
                            "(not valid JSON, or not an object), so the file cannot be checked "
                            "against it; move both files away to run the job again")
     try:
-        # In the text columns only an empty cell is missing: a run labelled NA, nan or None keeps
-        # its label (pandas reads those words as missing by default, and the file then looked
-        # damaged). The number columns keep pandas' missing-value words (a hand-made 'nan').
-        frame = pd.read_csv(
-            io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str, "experiment": str},
-            keep_default_na=False,
-            na_values={column: ([""] if column not in NUMERIC_COLUMNS else _NA_WORDS) for column in COLUMNS},
-        )
+        # Only an empty cell is missing here: a run labelled NA, nan or None keeps its label
+        # (pandas reads those words as missing by default, and the file then looked damaged). The
+        # number columns take pandas' missing-value words below (a hand-made 'nan').
+        frame = pd.read_csv(io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str,
+                                                     "experiment": str}, keep_default_na=False, na_values=[""])
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None
     for column in ADDED_COLUMNS:
@@ -214,21 +215,30 @@ def read_results(path) -> pd.DataFrame:
         raise ResultsError(f"{path}: holds no rows")
     _check_whole(path, len(frame), data, record)
     for column in NUMERIC_COLUMNS:
-        converted = pd.to_numeric(frame[column], errors="coerce")
-        if (converted.isna() & frame[column].notna()).any():
+        if frame[column].dtype.kind in "fiu":  # parsed as numbers already (kt-run's files)
+            continue
+        missing = frame[column].isna() | frame[column].isin(_NA_WORDS)
+        converted = pd.to_numeric(frame[column].where(~missing), errors="coerce")
+        if (converted.isna() & ~missing).any():
             raise ResultsError(f"{path}: column {column!r} holds values that are not numbers")
         frame[column] = converted
-    for column, low, high in _RANGES:
-        values = frame[column].dropna()
-        outside = values[(values < low) | (values > high)]
-        if not outside.empty:
-            allowed = f"[{low:g}, {high:g}]" if high < math.inf else f">= {low:g}"
-            raise ResultsError(f"{path}: column {column!r} holds {outside.iloc[0]:g}, outside {allowed} "
-                               "(kt-run never writes that: an edited file?)")
+    # one array for the range checks: a pandas call per column was most of the cost of reading a file
+    columns, low, high = zip(*_RANGES)
+    values = frame[list(columns)].to_numpy(dtype=float, na_value=math.nan)
+    outside = (values < low) | (values > high)  # nan compares false: kept
+    if outside.any():
+        first = int(np.flatnonzero(outside.any(axis=0))[0])  # the first column of _RANGES
+        column, low, high = _RANGES[first]
+        allowed = f"[{low:g}, {high:g}]" if high < math.inf else f">= {low:g}"
+        value = frame[column].iloc[int(np.flatnonzero(outside[:, first])[0])]
+        raise ResultsError(f"{path}: column {column!r} holds {value:g}, outside {allowed} "
+                           "(kt-run never writes that: an edited file?)")
     required = ["label", "seed", "time", "reaching_rate", "mean_error"]
-    incomplete = frame[required].isna().any(axis=1)
+    gaps = np.column_stack([frame["label"].isna().to_numpy()]
+                           + [np.isnan(values[:, columns.index(c)]) for c in required[1:]])
+    incomplete = gaps.any(axis=1)
     if incomplete.any():
-        lacking = [c for c in required if frame.loc[incomplete, c].isna().any()]
+        lacking = [c for c, gap in zip(required, gaps.T) if gap.any()]
         raise ResultsError(
             f"{path}: {int(incomplete.sum())} row(s) lack a value of {', '.join(lacking)} "
             "(truncated or edited file)"
@@ -236,17 +246,23 @@ def read_results(path) -> pd.DataFrame:
     seeds = frame["seed"]
     # kt-run's seeds: whole numbers, 0 <= seed < 2**63 (an int64 column holds no more; as floats,
     # 2**63 - 1 would round up to 2**63)
-    if pd.api.types.is_integer_dtype(seeds):  # int64, or uint64 for 2**63 and above: exact ints
-        odd = seeds.map(lambda seed: not 0 <= int(seed) < 2**63)
+    if seeds.dtype.kind == "i":  # int64 (uint64 for 2**63 and above): exact ints
+        odd = seeds.to_numpy() < 0
+    elif seeds.dtype.kind == "u":
+        odd = seeds.to_numpy() >= np.uint64(2**63)
     else:
-        odd = (seeds % 1 != 0) | (seeds < 0) | (seeds >= 2.0**63)
+        odd = ((seeds % 1 != 0) | (seeds < 0) | (seeds >= 2.0**63)).to_numpy()
     if odd.any():
-        bad = seeds[odd].iloc[0]
+        bad = seeds.iloc[np.flatnonzero(odd)[0]]
         raise ResultsError(f"{path}: column 'seed' holds {bad:g}, not a whole number kt-run could "
                            "have seeded a run with (an edited file?)")
-    repeated = frame.duplicated(["experiment", "robot", "label", "seed", "time"])
-    if repeated.any():
-        raise ResultsError(f"{path}: {int(repeated.sum())} row(s) repeat the label, seed and time of "
+    runs = frame[["experiment", "robot", "label"]].to_numpy(dtype=object)
+    if (runs == runs[0]).all():  # one run's rows (kt-run's files): only seed and time can repeat
+        repeats = len(frame) - len(set(zip(seeds.tolist(), frame["time"].tolist())))
+    else:
+        repeats = int(frame.duplicated(["experiment", "robot", "label", "seed", "time"]).sum())
+    if repeats:
+        raise ResultsError(f"{path}: {repeats} row(s) repeat the label, seed and time of "
                            "another row (kt-run writes one row per evaluation: an edited file?)")
     frame["source_file"] = str(path)
     frame["settings"] = _recorded_settings(record)
@@ -335,22 +351,48 @@ def find_results(directories) -> list[Path]:
     return sorted(unique.values())
 
 
-def load_all(directories) -> pd.DataFrame:
+PARALLEL_FROM = 200  # files: below it, starting worker processes costs about what they save
+SHARE_FROM = 20  # files a worker is given at least at once (each share comes back as one frame)
+
+
+def load_all(directories, workers: int = 1) -> pd.DataFrame:
     """Concatenate every readable results file under ``directories``.
 
     Unusable files are skipped with a warning naming each one; no usable file at all is an error.
+    ``workers`` > 1 reads ``PARALLEL_FROM`` files or more in that many processes (kt-plot uses
+    every CPU; ``python scripts/plot_scale.py`` measures it), rows and warnings in the same
+    order as in one.
     """
     if isinstance(directories, (str, os.PathLike)):
         directories = [directories]
     paths = find_results(directories)
     if not paths:
         raise ResultsError(f"no {RESULTS_NAME} found under {', '.join(map(str, directories))}")
-    frames = []
+    if workers < 2 or len(paths) < PARALLEL_FROM:
+        parts = [_read_files(paths)]
+    else:  # a few shares per worker: a frame per file to send back cost more than the reading
+        size = max(SHARE_FROM, math.ceil(len(paths) / (4 * workers)))
+        shares = [paths[i:i + size] for i in range(0, len(paths), size)]
+        # fork where it is safe and cheap (Linux: no re-import); spawn elsewhere
+        context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
+        with ProcessPoolExecutor(min(workers, len(shares)), mp_context=context) as pool:
+            parts = list(pool.map(_read_files, shares))
+    for _, skipped in parts:
+        for message in skipped:
+            warnings.warn(f"skipping {message}", stacklevel=2)
+    frames = [frame for frame, _ in parts if frame is not None]
+    if not frames:
+        raise ResultsError("none of the results files found is usable (see the warnings above)")
+    return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+
+
+def _read_files(paths) -> tuple[pd.DataFrame | None, list[str]]:
+    """The rows of the usable files of ``paths`` (None if none is) and, in order, why each of
+    the others is unusable."""
+    frames, skipped = [], []
     for path in paths:
         try:
             frames.append(read_results(path))
         except ResultsError as error:
-            warnings.warn(f"skipping {error}", stacklevel=2)
-    if not frames:
-        raise ResultsError("none of the results files found is usable (see the warnings above)")
-    return pd.concat(frames, ignore_index=True)
+            skipped.append(str(error))
+    return (pd.concat(frames, ignore_index=True) if frames else None), skipped

@@ -404,6 +404,35 @@ def test_corrupt_files_are_named_and_the_rest_still_plots(plotted):
     assert "skipped 3 unusable file(s)" in text and str(plotted["bad"]["truncated"]) in text
 
 
+def test_files_read_in_several_processes_give_the_rows_and_warnings_of_one(plotted, monkeypatch):
+    """kt-plot reads a big sweep in one process per CPU: the frame and the skipped files' warnings
+    (three corrupt files among the fig3 runs) must be those of reading in one."""
+    from kt import results
+
+    def read(workers):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            frame = load_all([plotted["runs"]], workers=workers)
+        return frame, [str(w.message) for w in caught]
+
+    alone, said_alone = read(1)
+    monkeypatch.setattr(results, "PARALLEL_FROM", 2)
+    monkeypatch.setattr(results, "SHARE_FROM", 3)  # 13 files: 3, 3, 3, 3 and 1
+    monkeypatch.setattr(results, "ProcessPoolExecutor", _counting(results.ProcessPoolExecutor))
+    shared, said_shared = read(2)
+    assert _counting.pools == 1 and alone["source_file"].nunique() == 10  # the processes ran
+    pd.testing.assert_frame_equal(shared, alone)
+    assert said_shared == said_alone and len(said_alone) == 3
+
+
+def _counting(pool_class):
+    def make(*args, **kwargs):
+        _counting.pools += 1
+        return pool_class(*args, **kwargs)
+    _counting.pools = 0
+    return make
+
+
 def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
     warned = [line for line in plotted["err"].splitlines() if "partial sweep" in line]
     assert len(warned) == 1, warned
