@@ -515,6 +515,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="directories (or results.csv files) to search (default: outputs)")
     parser.add_argument("--out", default="outputs", metavar="DIR",
                         help="where figures/ and report.md go (default: outputs)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
+                        help="processes reading the results files (default: all CPUs)")
     parser.add_argument("--all-task-spaces", action="store_true",
                         help="draw the task spaces of both robot pairs, not only those in the data")
     return parser
@@ -524,7 +526,7 @@ def _say(message: str) -> None:
     print(f"kt-plot: {message}", file=sys.stderr)
 
 
-def _load(dirs) -> tuple[object, list[str]]:
+def _load(dirs, workers: int = 1) -> tuple[object, list[str]]:
     """Rows of every usable file and the messages naming the unusable ones."""
     present = [d for d in dirs if Path(d).exists()]
     if not present:
@@ -536,7 +538,7 @@ def _load(dirs) -> tuple[object, list[str]]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            frame = load_all(present)
+            frame = load_all(present, workers)
         finally:  # name the unusable files even when none is usable
             skipped = [str(w.message) for w in caught]
             for message in skipped:
@@ -552,6 +554,9 @@ def main(argv=None) -> int:
         _say("error: an empty folder name is not allowed: give --out DIR and each DIR as a path "
              "(. for the current folder)")
         return 2
+    if args.jobs < 1:
+        _say(f"error: --jobs {args.jobs} is not allowed: give a number of processes, 1 or more")
+        return 2
     out = Path(args.out)
     try:
         inputs = {p.resolve() for p in find_results([d for d in args.dirs if Path(d).exists()])}
@@ -562,7 +567,7 @@ def main(argv=None) -> int:
             raise _Refused(f"refusing --out {out}: {out / 'figures'} is a file, not the folder "
                            "for the figures")
         _check_target(out / "report.md", inputs)
-        loaded, skipped = _load(args.dirs)
+        loaded, skipped = _load(args.dirs, args.jobs)
     except (ResultsError, _Refused) as error:
         _say(f"error: {error}")
         return 2
@@ -574,7 +579,7 @@ def main(argv=None) -> int:
         _say(f"error: cannot write into --out {out}: {error.strerror or error}; give a folder "
              "this user can create or write into")
         return 2
-    frame, notes = report.prepare(loaded)
+    frame, notes = prepared = report.prepare(loaded)
     for note in notes:
         _say(f"warning: {note}")
     for experiment, label, n, most in report.under_seeded(frame):
@@ -595,7 +600,7 @@ def main(argv=None) -> int:
         except Exception as error:  # one broken figure must not cost the report
             _say(f"error: could not draw {stem}: {type(error).__name__}: {error}")
             failed += 1
-    text = report.build_report(loaded, skipped=skipped, figures=written)
+    text = report.build_report(loaded, skipped=skipped, figures=written, prepared=prepared)
     try:
         _atomic_write(out / "report.md", lambda tmp: Path(tmp).write_text(text + "\n"), inputs)
     except _Refused as error:

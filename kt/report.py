@@ -23,6 +23,7 @@ import functools
 import json
 import math
 import re
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -387,13 +388,28 @@ def paper_rows(frame) -> pd.DataFrame:
     return frame[paper.isna() | (paper == frame["robot"])]
 
 
+_SELECTIONS: dict[int, tuple[weakref.ref, dict]] = {}  # id(frame) -> (the frame, its selections)
+
+
 def _select(frame, experiment, robot=None, label=None) -> pd.DataFrame:
-    mask = frame["experiment"] == experiment
-    if robot is not None:
-        mask &= frame["robot"] == robot
-    if label is not None:
-        mask &= frame["label"] == label
-    return frame[mask]
+    """``frame``'s rows of ``experiment`` (and ``robot``, ``label``), each selection made once per
+    frame: the report selects hundreds of times, and comparing the text of every row each time
+    was most of its cost (20 s of a 3000-run sweep's). Report functions never change a frame
+    they are given in place; a caller's change to the rows returned stays its own."""
+    entry = _SELECTIONS.get(id(frame))
+    if entry is None or entry[0]() is not frame:  # a new frame (an id is reused only after death)
+        key = id(frame)
+        entry = _SELECTIONS[key] = (weakref.ref(frame, lambda _: _SELECTIONS.pop(key, None)), {})
+        entry[1].update(((name, None, None), rows) for name, rows in frame.groupby("experiment", sort=False))
+    chosen = entry[1]
+    if (experiment, robot, label) not in chosen:
+        rows = chosen.get((experiment, None, None), frame.iloc[:0])
+        if robot is not None:
+            rows = rows[rows["robot"] == robot]
+        if label is not None:
+            rows = rows[rows["label"] == label]
+        chosen[experiment, robot, label] = rows
+    return chosen[experiment, robot, label].copy(deep=False)
 
 
 def experiments(frame) -> list[tuple[str, str]]:
@@ -1257,15 +1273,16 @@ def _header(frame, files, skipped, notes) -> list[str]:
     return lines
 
 
-def build_report(frame: pd.DataFrame, skipped=(), figures=()) -> str:
+def build_report(frame: pd.DataFrame, skipped=(), figures=(), prepared=None) -> str:
     """The whole markdown report for the rows of every results file read.
 
     ``skipped``: messages naming unusable files; ``figures``: figure file names to list. The
     rows are taken as read (``prepare`` runs here): files repeating rows count as read, and the
-    report's notes name the repeats.
+    report's notes name the repeats. ``prepared``: what ``prepare(frame)`` returned, if the
+    caller has it (kt-plot does: preparing a 3000-run sweep takes seconds).
     """
     files = frame["source_file"].nunique() if "source_file" in frame.columns else 1
-    frame, notes = prepare(frame)
+    frame, notes = prepare(frame) if prepared is None else prepared
     lines = _header(frame, files, list(skipped), notes)
     lines += ["## Results per experiment", ""]
     for experiment, robot in experiments(frame):

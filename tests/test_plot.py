@@ -433,6 +433,18 @@ def _counting(pool_class):
     return make
 
 
+def test_a_report_selection_changed_by_its_caller_is_not_what_the_next_caller_gets(fig3_runs):
+    """report._select hands out the rows of a selection it makes once per frame."""
+    frame, _ = report.prepare(load_all([fig3_runs]))
+    rows = report._select(frame, "fig3b")
+    expected = rows.copy()
+    rows["reaching_rate"] = -1.0
+    pd.testing.assert_frame_equal(report._select(frame, "fig3b"), expected)
+    pd.testing.assert_frame_equal(report._select(frame, "fig3b", "two_link", "scratch"),
+                                  frame[(frame["experiment"] == "fig3b") & (frame["label"] == "scratch")])
+    assert report._select(frame, "fig9").empty and list(report._select(frame, "fig9").columns) == list(frame.columns)
+
+
 def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
     warned = [line for line in plotted["err"].splitlines() if "partial sweep" in line]
     assert len(warned) == 1, warned
@@ -556,6 +568,13 @@ def test_no_usable_file_exits_2(tmp_path, capsys):
     assert str(bad) in err and "error:" in err and "Traceback" not in err
     assert plot.main([str(tmp_path / "empty"), "--out", str(tmp_path / "out")]) == 2
     assert "error:" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_jobs_below_one_is_one_sentence_and_writes_nothing(fig3_runs, tmp_path, capsys):
+    assert plot.main([str(fig3_runs), "--out", str(tmp_path / "out"), "--jobs", "0"]) == 2
+    assert capsys.readouterr().err == ("kt-plot: error: --jobs 0 is not allowed: give a number of "
+                                       "processes, 1 or more\n")
     assert not (tmp_path / "out").exists()
 
 
