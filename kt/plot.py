@@ -21,11 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import re
 import sys
 import tempfile
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -522,6 +524,47 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+_DRAWING: tuple = ()  # (jobs, folder, inputs) of _draw_all, for the processes it forks
+
+
+def _draw_all(jobs, folder: Path, inputs, workers: int) -> list[tuple[list[str], str | None, str | None]]:
+    """Draw and save each ``(stem, build)`` of ``jobs``: ``(file names written, refusal, error)``
+    per job, in order; in one process none after a refusal. With ``workers`` > 1 (Linux) the
+    figures are drawn in that many forked processes, which see the jobs' rows without copying
+    them: drawing and saving (PNG and PDF) was half of kt-plot's time over `make reproduce`'s runs."""
+    global _DRAWING
+    if workers < 2 or len(jobs) < 2 or sys.platform != "linux":
+        drawn = []
+        for index in range(len(jobs)):
+            drawn.append(_draw(index, (jobs, folder, inputs)))
+            if drawn[-1][1]:  # refused: draw no more
+                break
+        return drawn
+    _DRAWING = (jobs, folder, inputs)
+    try:
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("fork")) as pool:
+            return list(pool.map(_draw, range(len(jobs))))
+    finally:
+        _DRAWING = ()
+
+
+def _draw(index: int, drawing=None) -> tuple[list[str], str | None, str | None]:
+    jobs, folder, inputs = drawing or _DRAWING
+    stem, build = jobs[index]
+    try:
+        # Labels and names are the user's text: a '$' in one is a dollar, not mathtext
+        # ('$x^$' failed the whole figure with a parse error).
+        with rc_context({"text.parse_math": False}):
+            figure = build()
+            if figure is None:
+                return [], None, None
+            return [p.name for p in save_figure(figure, folder, stem, inputs)], None, None
+    except _Refused as error:
+        return [], str(error), None
+    except Exception as error:  # noqa: BLE001 - one broken figure must not cost the report
+        return [], None, f"could not draw {stem}: {type(error).__name__}: {error}"
+
+
 def _say(message: str) -> None:
     print(f"kt-plot: {message}", file=sys.stderr)
 
@@ -586,20 +629,15 @@ def main(argv=None) -> int:
         _say(f"warning: partial sweep: {experiment} / {label} has {n} seed(s), fewer than the "
              f"{most} of the most-seeded condition; plotting what is there")
     written, failed = [], 0
-    for stem, build in figure_jobs(frame, args.all_task_spaces):
-        try:
-            # Labels and names are the user's text: a '$' in one is a dollar, not mathtext
-            # ('$x^$' failed the whole figure with a parse error).
-            with rc_context({"text.parse_math": False}):
-                figure = build()
-                if figure is not None:
-                    written += [p.name for p in save_figure(figure, out / "figures", stem, inputs)]
-        except _Refused as error:
-            _say(f"error: {error}")
+    for names, refused, error in _draw_all(figure_jobs(frame, args.all_task_spaces), out / "figures",
+                                           inputs, args.jobs):
+        if refused:
+            _say(f"error: {refused}")
             return 2
-        except Exception as error:  # one broken figure must not cost the report
-            _say(f"error: could not draw {stem}: {type(error).__name__}: {error}")
+        if error:  # one broken figure must not cost the report
+            _say(f"error: {error}")
             failed += 1
+        written += names
     text = report.build_report(loaded, skipped=skipped, figures=written, prepared=prepared)
     try:
         _atomic_write(out / "report.md", lambda tmp: Path(tmp).write_text(text + "\n"), inputs)

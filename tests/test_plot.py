@@ -395,6 +395,33 @@ def test_main_writes_figures_and_report(plotted):
     assert "![fig3b](figures/fig3b.png) `figures/fig3b` (png, pdf)" in text
 
 
+def test_figures_drawn_in_several_processes_are_those_of_one_and_a_broken_one_is_named(plotted, tmp_path,
+                                                                                      monkeypatch):
+    """kt-plot --jobs 2 draws its figures in forked processes: the same PNG bytes and report as
+    --jobs 1, and a figure that fails is named while the others are written."""
+    def run(jobs, name=""):
+        out, err = tmp_path / f"jobs{jobs}{name}", io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = plot.main([str(plotted["runs"]), "--out", str(out), "--jobs", str(jobs)])
+        return code, out, err.getvalue()
+
+    code1, one, _ = run(1)
+    code2, two, _ = run(2)
+    assert code1 == code2 == 0
+    pngs = sorted(p.name for p in (one / "figures").glob("*.png"))
+    assert len(pngs) >= 3 and pngs == sorted(p.name for p in (two / "figures").glob("*.png"))
+    assert all((one / "figures" / n).read_bytes() == (two / "figures" / n).read_bytes() for n in pngs)
+    assert (one / "report.md").read_text() == (two / "report.md").read_text()
+
+    def broken(frame):
+        raise RuntimeError("no ink")
+    monkeypatch.setitem(plot.EXPERIMENT_FIGURES, "fig3a", (("fig3a", broken),))
+    code, out, err = run(2, "broken")
+    assert code == 1 and "kt-plot: error: could not draw fig3a: RuntimeError: no ink" in err
+    assert not (out / "figures" / "fig3a.png").exists() and (out / "figures" / "fig3b.png").is_file()
+    assert "figures/fig3a" not in (out / "report.md").read_text()
+
+
 def test_corrupt_files_are_named_and_the_rest_still_plots(plotted):
     for path in plotted["bad"].values():
         assert f"warning: skipping {path}" in plotted["err"]
