@@ -1027,11 +1027,20 @@ _BEFORE_RUN: dict = {}
 def _check_output_dir(args: list[str]) -> str | None:
     """One sentence if the run or sweep directory cannot be made (a file in its path, no write
     permission); Hydra would fail on it with a traceback."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
     chosen = {"hydra.run.dir": None, "hydra.sweep.dir": None}
+    parser = OverridesParser.create()
     for arg in args:
-        key, _, value = arg.lstrip("+").partition("=")
-        if key in chosen and value and "$" not in value:
-            chosen[key] = value
+        if arg.lstrip("+").partition("=")[0] not in chosen:
+            continue
+        try:  # the folder as Hydra reads it: hydra.sweep.dir='/tmp/a,b' is /tmp/a,b, unquoted
+            override = parser.parse_overrides([arg])[0]
+        except Exception:  # noqa: BLE001 - Hydra says what is wrong with it
+            continue
+        value = None if override.is_sweep_override() else override.value()
+        if isinstance(value, str) and value and "$" not in value:
+            chosen[override.key_or_group] = value
     for key, value in chosen.items():
         if value is None:
             continue

@@ -68,6 +68,8 @@ NUMERIC_COLUMNS = (
     "reaching_rate_before_transfer",
     "mean_error_before_transfer",
 )
+_TEXT_TYPES = {"label": str, "robot": str, "transfer": str, "experiment": str}
+_NA_VALUES = {column: ([""] if column not in NUMERIC_COLUMNS else _NA_WORDS) for column in COLUMNS}
 
 # What kt-run can write in each numeric column: a value outside is an edited or foreign file.
 _RANGES = (
@@ -198,11 +200,13 @@ def read_results(path) -> pd.DataFrame:
                            "(not valid JSON, or not an object), so the file cannot be checked "
                            "against it; move both files away to run the job again")
     try:
-        # Only an empty cell is missing here: a run labelled NA, nan or None keeps its label
-        # (pandas reads those words as missing by default, and the file then looked damaged). The
-        # number columns take pandas' missing-value words below (a hand-made 'nan').
-        frame = pd.read_csv(io.BytesIO(data), dtype={"label": str, "robot": str, "transfer": str,
-                                                     "experiment": str}, keep_default_na=False, na_values=[""])
+        # In the text columns only an empty cell is missing: a run labelled NA, nan or None keeps
+        # its label (pandas reads those words as missing by default, and the file then looked
+        # damaged). The number columns keep pandas' missing-value words (a hand-made 'nan').
+        # low_memory=False: each column's type from all its rows, not chunk by chunk (a long
+        # file's hand-made word far down gave a DtypeWarning, which kt-plot took for a skip).
+        frame = pd.read_csv(io.BytesIO(data), dtype=_TEXT_TYPES, keep_default_na=False,
+                            na_values=_NA_VALUES, low_memory=False)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise ResultsError(f"{path}: not a readable CSV ({error})") from None
     for column in ADDED_COLUMNS:
@@ -217,9 +221,8 @@ def read_results(path) -> pd.DataFrame:
     for column in NUMERIC_COLUMNS:
         if frame[column].dtype.kind in "fiu":  # parsed as numbers already (kt-run's files)
             continue
-        missing = frame[column].isna() | frame[column].isin(_NA_WORDS)
-        converted = pd.to_numeric(frame[column].where(~missing), errors="coerce")
-        if (converted.isna() & ~missing).any():
+        converted = pd.to_numeric(frame[column], errors="coerce")
+        if (converted.isna() & frame[column].notna()).any():
             raise ResultsError(f"{path}: column {column!r} holds values that are not numbers")
         frame[column] = converted
     # one array for the range checks: a pandas call per column was most of the cost of reading a file

@@ -483,6 +483,29 @@ def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
     assert "(n=7)" in claims(frame)["b"].measured
 
 
+def test_a_word_far_down_a_long_files_number_column_is_one_reason_not_a_dtype_warning(tmp_path):
+    """pandas typed a long file's columns chunk by chunk: 'nan' or a word after 60000 empty
+    cells gave a DtypeWarning, which kt-plot reported as a skipped file of its own."""
+    from kt.results import COLUMNS, ResultsError, read_results
+
+    header = ",".join(COLUMNS)
+    def row(t, reuse=""):
+        values = {"label": "scratch", "robot": "two_link", "transfer": "none", "seed": "0", "time": str(t),
+                  "reaching_rate": "0.5", "mean_error": "0.1", "n_own": "1", "n_transferred": "0",
+                  "experiment": "custom", "reuse_fraction": reuse}
+        return ",".join(values.get(c, "") for c in COLUMNS)
+    path = tmp_path / "results.csv"
+    for last, refused in (("nan", False), ("abc", True)):
+        path.write_text("\n".join([header] + [row(t) for t in range(60000)] + [row(60000, last)]) + "\n")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no warning of pandas' at all
+            if refused:
+                with pytest.raises(ResultsError, match="column 'reuse_fraction' holds values that are not numbers"):
+                    read_results(path)
+            else:
+                assert read_results(path)["reuse_fraction"].isna().all()
+
+
 def test_a_cut_short_results_file_is_named_and_skipped(tmp_path):
     from kt.results import COLUMNS, ResultsError, read_results, write_results
 
