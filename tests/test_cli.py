@@ -1106,6 +1106,15 @@ def test_the_digest_of_a_re_exported_class_follows_the_file_that_defines_it(tmp_
     assert before is not None and module_digest("reexporting.Affine") != before
 
 
+def test_a_quoted_run_folder_is_checked_as_the_folder_hydra_reads():
+    """hydra.sweep.dir='/x/a,b' (quoted for its comma, as reproduce.py --out /x/a,b writes it) was
+    checked as the folder "'/x/a,b'" inside the current one, quotes and all."""
+    from kt import cli
+
+    assert cli._check_output_dir(["-m", "hydra.sweep.dir='/proc/a,b/runs'"]) == (
+        "hydra.sweep.dir='/proc/a,b/runs' is not allowed: No such file or directory (/proc/a,b)")
+
+
 def test_a_number_where_text_is_meant_is_refused_unless_it_reads_back_the_same():
     """label=1e3 named the curve "1000.0" (Hydra reads a float, the schema makes it text)."""
     from kt import cli
