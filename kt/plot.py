@@ -518,7 +518,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", default="outputs", metavar="DIR",
                         help="where figures/ and report.md go (default: outputs)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
-                        help="processes reading the results files (default: all CPUs)")
+                        help="processes reading the results files and drawing the figures (default: all CPUs)")
     parser.add_argument("--all-task-spaces", action="store_true",
                         help="draw the task spaces of both robot pairs, not only those in the data")
     return parser
