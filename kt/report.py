@@ -388,28 +388,28 @@ def paper_rows(frame) -> pd.DataFrame:
     return frame[paper.isna() | (paper == frame["robot"])]
 
 
-_SELECTIONS: dict[int, tuple[weakref.ref, dict]] = {}  # id(frame) -> (the frame, its selections)
+_SELECTIONS: dict[int, tuple[weakref.ref, int, dict]] = {}  # id(frame) -> (frame, rows, positions)
 
 
 def _select(frame, experiment, robot=None, label=None) -> pd.DataFrame:
-    """``frame``'s rows of ``experiment`` (and ``robot``, ``label``), each selection made once per
-    frame: the report selects hundreds of times, and comparing the text of every row each time
-    was most of its cost (20 s of a 3000-run sweep's). Report functions never change a frame
-    they are given in place; a caller's change to the rows returned stays its own."""
+    """``frame``'s rows of ``experiment`` (and ``robot``, ``label``). Which rows each selection
+    holds is found once per frame: the report selects hundreds of times, and comparing the text
+    of every row each time was most of its cost (20 s of a 3000-run sweep's). The rows come
+    from the frame as it is at each call (a changed column shows); an in-place change of the
+    experiment, robot or label column of a frame already selected from would not."""
     entry = _SELECTIONS.get(id(frame))
-    if entry is None or entry[0]() is not frame:  # a new frame (an id is reused only after death)
+    if entry is None or entry[0]() is not frame or entry[1] != len(frame):  # new (ids are reused only after death)
         key = id(frame)
-        entry = _SELECTIONS[key] = (weakref.ref(frame, lambda _: _SELECTIONS.pop(key, None)), {})
-        entry[1].update(((name, None, None), rows) for name, rows in frame.groupby("experiment", sort=False))
-    chosen = entry[1]
-    if (experiment, robot, label) not in chosen:
-        rows = chosen.get((experiment, None, None), frame.iloc[:0])
-        if robot is not None:
-            rows = rows[rows["robot"] == robot]
-        if label is not None:
-            rows = rows[rows["label"] == label]
-        chosen[experiment, robot, label] = rows
-    return chosen[experiment, robot, label].copy(deep=False)
+        positions = {(name, None, None): rows for name, rows in frame.groupby("experiment", sort=False).indices.items()}
+        entry = _SELECTIONS[key] = (weakref.ref(frame, lambda _: _SELECTIONS.pop(key, None)), len(frame), positions)
+    positions = entry[2]
+    if (experiment, robot, label) not in positions:
+        rows = positions.get((experiment, None, None), np.arange(0))
+        for column, value in (("robot", robot), ("label", label)):
+            if value is not None:
+                rows = rows[frame[column].to_numpy()[rows] == value]
+        positions[experiment, robot, label] = rows
+    return frame.take(positions[experiment, robot, label])
 
 
 def experiments(frame) -> list[tuple[str, str]]:

@@ -461,7 +461,7 @@ def _counting(pool_class):
 
 
 def test_a_report_selection_changed_by_its_caller_is_not_what_the_next_caller_gets(fig3_runs):
-    """report._select hands out the rows of a selection it makes once per frame."""
+    """report._select finds which rows a selection holds once per frame, and takes them anew."""
     frame, _ = report.prepare(load_all([fig3_runs]))
     rows = report._select(frame, "fig3b")
     expected = rows.copy()
@@ -470,6 +470,8 @@ def test_a_report_selection_changed_by_its_caller_is_not_what_the_next_caller_ge
     pd.testing.assert_frame_equal(report._select(frame, "fig3b", "two_link", "scratch"),
                                   frame[(frame["experiment"] == "fig3b") & (frame["label"] == "scratch")])
     assert report._select(frame, "fig9").empty and list(report._select(frame, "fig9").columns) == list(frame.columns)
+    frame["reaching_rate"] = 0.25  # a column changed in place after a selection shows in the next
+    assert (report._select(frame, "fig3b")["reaching_rate"] == 0.25).all()
 
 
 def test_partial_sweep_warns_about_the_under_seeded_condition(plotted):
