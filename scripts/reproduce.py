@@ -85,7 +85,7 @@ def _sweep_dir_override(path: str) -> str:
         except Exception:  # noqa: BLE001 - Hydra's grammar refuses it this way; try the next
             continue
     raise ValueError("Hydra's override grammar cannot read it as one folder name, quoted or not "
-                     "(it holds both kinds of quote)")
+                     "(its quotes or backslashes)")
 
 
 def main(argv=None) -> int:

@@ -66,7 +66,7 @@ def test_ctrl_c_stops_the_running_presets(reproduce, monkeypatch):
 
 
 @pytest.mark.parametrize("out, said", [("/tmp/x/${now:%H}", "Hydra resolves as an interpolation"),
-                                       ("/tmp/it's \"both\"", "it holds both kinds of quote")])
+                                       ("/tmp/it's \"both\"", "cannot read it as one folder name, quoted or not")])
 def test_an_out_hydra_would_read_as_something_else_is_refused_before_any_run(reproduce, out, said, capsys):
     """--out '/tmp/x/${now:%H}' ran every job in /tmp/x/02/runs, then kt-plot found no results."""
     with pytest.raises(SystemExit) as exit:
