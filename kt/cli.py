@@ -35,6 +35,7 @@ from kt.results import (RESULTS_NAME, atomic_write_text, completed_config_hash, 
                         same_cells, write_results, write_results_text)
 from kt.sweep import JOB_SKIPPED
 from kt.threads import threads_problem
+from kt.threads import usable_cores as _usable_cores
 
 log = logging.getLogger("kt")
 register_schemas()
@@ -1098,14 +1099,6 @@ def _check_single_preset(args: list[str]) -> str | None:
     return (f"experiment={preset} is not allowed without -m: it carries a sweep of conditions and "
             f"seeds; run it with kt-run -m experiment={preset}, or one of its conditions with "
             f"condition=NAME (valid: {', '.join(map(str, conditions))})")
-
-
-def _usable_cores() -> int:
-    """The cores this process may run on (a container's or a SLURM allocation's, not the host's)."""
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def _check_jobs(args: list[str]) -> str | None:

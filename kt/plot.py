@@ -40,6 +40,7 @@ from matplotlib.lines import Line2D
 
 from kt import report
 from kt.results import META_NAME, RESULTS_NAME, ResultsError, find_results, load_all
+from kt.threads import usable_cores
 
 FORMATS = ("png", "pdf")
 PROTECTED_NAMES = (RESULTS_NAME, META_NAME)
@@ -517,8 +518,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="directories (or results.csv files) to search (default: outputs)")
     parser.add_argument("--out", default="outputs", metavar="DIR",
                         help="where figures/ and report.md go (default: outputs)")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
-                        help="processes reading the results files and drawing the figures (default: all CPUs)")
+    parser.add_argument("--jobs", type=int, default=usable_cores(), metavar="N",
+                        help="processes reading the results files and drawing the figures (default: "
+                             "the CPUs this process may use)")
     parser.add_argument("--all-task-spaces", action="store_true",
                         help="draw the task spaces of both robot pairs, not only those in the data")
     return parser

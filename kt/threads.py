@@ -15,6 +15,14 @@ MAX_THREADS = 8  # by default, at most this many
 MAX_CHOSEN = 256  # KT_THREADS at most: 20000 made each large evaluation start 20000 threads
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (a container's or a SLURM allocation's, not the host's)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
 def cpus() -> int:
     """Threads to use: ``KT_THREADS`` if set (``KT_THREADS=1``: one thread, e.g. for a sweep that
     already runs a job per CPU), else the CPUs this process may run on, at most ``MAX_THREADS``."""
@@ -26,11 +34,7 @@ def cpus() -> int:
             raise ValueError(f"KT_THREADS={chosen!r} is not allowed: give a whole number of "
                              f"threads from 1 to {MAX_CHOSEN}")
         return count
-    try:
-        count = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        count = os.cpu_count() or 1
-    return max(1, min(count, MAX_THREADS))
+    return max(1, min(usable_cores(), MAX_THREADS))
 
 
 def threads_problem() -> str | None:
