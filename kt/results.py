@@ -363,8 +363,8 @@ def load_all(directories, workers: int = 1) -> pd.DataFrame:
 
     Unusable files are skipped with a warning naming each one; no usable file at all is an error.
     ``workers`` > 1 reads ``PARALLEL_FROM`` files or more in that many processes (kt-plot uses
-    every CPU; ``python scripts/plot_scale.py`` measures it), rows and warnings in the same
-    order as in one.
+    the CPUs it may; ``python scripts/plot_scale.py`` measures it), rows and warnings in the
+    same order as in one.
     """
     if isinstance(directories, (str, os.PathLike)):
         directories = [directories]

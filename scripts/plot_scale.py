@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import statistics
 import sys
 import tempfile
@@ -30,6 +29,7 @@ import pandas as pd
 
 from kt import plot, report
 from kt.results import META_NAME, RESULTS_NAME, find_results, load_all
+from kt.threads import usable_cores
 
 
 def make_sweep(runs: Path, into: Path, copies: int) -> int:
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", default="outputs/runs", help="an existing sweep to copy")
     parser.add_argument("--copies", type=int, default=10)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--jobs", type=int, default=usable_cores())
     parser.add_argument("--keep", metavar="DIR", help="write the sweep here and keep it (a new folder)")
     args = parser.parse_args(argv)
     runs = Path(args.runs)
