@@ -28,7 +28,7 @@ from pathlib import Path
 import pandas as pd
 
 from kt import plot, report
-from kt.results import META_NAME, RESULTS_NAME, find_results, load_all
+from kt.results import META_NAME, RESULTS_NAME, find_results, load_all, read_record
 from kt.threads import usable_cores
 
 
@@ -36,7 +36,7 @@ def make_sweep(runs: Path, into: Path, copies: int) -> int:
     """Write ``copies`` copies of every results file under ``runs`` into ``into``; the count."""
     written = 0
     for path in find_results([runs]):
-        record = json.loads((path.parent / META_NAME).read_text())
+        record = read_record(path.parent)  # {} for a file without one: the copies get one
         rows = pd.read_csv(path, dtype=str, keep_default_na=False)
         for copy in range(copies):
             folder = into / f"copy{copy}" / path.parent.relative_to(runs)
@@ -45,7 +45,7 @@ def make_sweep(runs: Path, into: Path, copies: int) -> int:
             data = shifted.to_csv(index=False, lineterminator="\n").encode()
             (folder / RESULTS_NAME).write_bytes(data)
             (folder / META_NAME).write_text(json.dumps(
-                {**record, "seed": record["seed"] + 1000 * copy, "sha256": hashlib.sha256(data).hexdigest()}))
+                {**record, "seed": int(rows["seed"].iloc[0]) + 1000 * copy, "sha256": hashlib.sha256(data).hexdigest()}))
             written += 1
     return written
 
