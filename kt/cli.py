@@ -34,8 +34,7 @@ from kt.numba_cache import sources_digest
 from kt.results import (RESULTS_NAME, atomic_write_text, completed_config_hash, read_record, results_text,
                         same_cells, write_results, write_results_text)
 from kt.sweep import JOB_SKIPPED
-from kt.threads import threads_problem
-from kt.threads import usable_cores as _usable_cores
+from kt.threads import threads_problem, usable_cores as _usable_cores
 
 log = logging.getLogger("kt")
 register_schemas()
