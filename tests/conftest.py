@@ -3,7 +3,8 @@
 ``compose(*overrides)`` composes ``kt.conf/config.yaml`` exactly as ``kt-run`` does (the schema
 registered, ``version_base="1.3"``) and returns the DictConfig; ``settings_for(*overrides)``
 turns it into validated ``Settings``. ``kt_run(cwd, *overrides)`` runs the installed console
-script in a subprocess with ``hydra.run.dir=<cwd>/run`` unless an override sets it.
+script in a process of its own (forked from one that has imported kt: tests/forked_run.py) with
+``hydra.run.dir=<cwd>/run`` unless an override sets it.
 ``SMALL`` is a 60-second schedule that keeps every end-to-end run well under a second of compute.
 """
 
@@ -11,11 +12,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 import sys
 import warnings
 from pathlib import Path
 
+import forked_run
 import pytest
 from hypothesis import settings as hypothesis_settings
 
@@ -34,8 +35,12 @@ def kt_run_executable() -> str | None:
     return str(beside) if beside.exists() else shutil.which("kt-run")
 
 
-def run_kt(cwd: Path, *overrides: str, env: dict | None = None, timeout: float = 600.0):
-    """Run ``kt-run OVERRIDES`` in ``cwd``; return the CompletedProcess (text, never raises on rc)."""
+def run_kt(cwd: Path, *overrides: str, env: dict | None = None, timeout: float = 600.0,
+           fresh: bool = False):
+    """Run ``kt-run OVERRIDES`` in ``cwd``; return the CompletedProcess (text, never raises on rc).
+
+    The run is forked from a process that has imported kt already (tests/forked_run.py says
+    what that keeps and why); ``fresh=True`` starts the console script anew."""
     executable = kt_run_executable()
     if executable is None:
         pytest.skip("kt-run is not installed (pip install -e .)")
@@ -46,8 +51,8 @@ def run_kt(cwd: Path, *overrides: str, env: dict | None = None, timeout: float =
     environment["KT_NO_PROGRESS"] = "1"
     environment.update(env or {})
     Path(cwd).mkdir(parents=True, exist_ok=True)
-    return subprocess.run([executable, *args], cwd=cwd, env=environment, capture_output=True,
-                          text=True, timeout=timeout)
+    return forked_run.run([executable, *args], cwd=cwd, env=environment, timeout=timeout,
+                          fresh=fresh)
 
 
 @pytest.fixture(scope="session")

@@ -1,9 +1,10 @@
-"""kt-run as a user runs it (a subprocess, from another directory): every bad input ends in one
-clear line, a non-zero exit, no traceback and no results; the same seed gives byte-identical
-results.csv; and no run overwrites another run's results.
+"""kt-run as a user runs it (a process of its own, from another directory): every bad input
+ends in one clear line, a non-zero exit, no traceback and no results; the same seed gives
+byte-identical results.csv; and no run overwrites another run's results.
 
-The subprocesses of each group run concurrently (module fixtures), so the whole file costs about
-as much wall time as a handful of sequential kt-run calls.
+The processes of each group run concurrently (module fixtures). Most are forked from a process
+that has imported kt already (tests/forked_run.py), which saves each the interpreter's start-up;
+the console-script checks below start kt-run anew.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
+import forked_run
 import pytest
 
 from kt.results import META_NAME, RESULTS_NAME, load_all, write_results
@@ -138,8 +140,7 @@ def run_driver(cases):
     env["KT_NO_PROGRESS"] = "1"
     payload = json.dumps([{"cwd": str(cwd), "args": [*args, f"hydra.run.dir={cwd / 'run'}"]}
                           for cwd, args in cases])
-    done = subprocess.run([sys.executable, "-c", DRIVER], input=payload, capture_output=True,
-                          text=True, env=env, timeout=300)
+    done = forked_run.run([sys.executable, "-c", DRIVER], input=payload, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     return [SimpleNamespace(**r) for r in json.loads(done.stdout.splitlines()[-1])]
 
@@ -148,10 +149,11 @@ def output_lines(result):
     return [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
 
 
-def run_concurrently(kt_run, jobs):
-    """``jobs``: {name: (cwd, overrides, env)} -> {name: CompletedProcess}."""
+def run_concurrently(kt_run, jobs, fresh=()):
+    """``jobs``: {name: (cwd, overrides, env)} -> {name: CompletedProcess}; the jobs named in
+    ``fresh`` start the console script anew, the others are forked (tests/forked_run.py)."""
     with ThreadPoolExecutor(WORKERS) as pool:
-        futures = {name: pool.submit(kt_run, cwd, *overrides, env=env)
+        futures = {name: pool.submit(kt_run, cwd, *overrides, env=env, fresh=name in fresh)
                    for name, (cwd, overrides, env) in jobs.items()}
         return {name: future.result() for name, future in futures.items()}
 
@@ -180,7 +182,8 @@ def real_bad_runs(kt_run, tmp_path_factory):
             for name in ONE_OF_EACH_CLASS}
     jobs["full error"] = (tmp_path_factory.mktemp("full"), ("schedule.duration=-5",),
                           {"HYDRA_FULL_ERROR": "1"})
-    results = run_concurrently(kt_run, jobs)
+    # the console script started anew for two of them, the others forked (tests/forked_run.py)
+    results = run_concurrently(kt_run, jobs, fresh=(ONE_OF_EACH_CLASS[0], "full error"))
     return {name: (jobs[name][0], result) for name, result in results.items()}
 
 
@@ -235,7 +238,7 @@ def good_runs(kt_run, tmp_path_factory):
         "seed0 again": (tmp_path_factory.mktemp("seed0again"), (*SMALL, "seed=0"), None),
         "seed1": (tmp_path_factory.mktemp("seed1"), (*SMALL, "seed=1"), None),
     }
-    results = run_concurrently(kt_run, jobs)
+    results = run_concurrently(kt_run, jobs, fresh=["seed0 again"])
     for name, result in results.items():
         assert result.returncode == 0, f"{name}: {result.stderr}"
     return {name: (jobs[name][0] / "run", result) for name, result in results.items()}
@@ -273,6 +276,24 @@ def test_the_same_seed_gives_byte_identical_results(good_runs):
     first = (good_runs["seed0"][0] / RESULTS_NAME).read_bytes()
     assert (good_runs["seed0 again"][0] / RESULTS_NAME).read_bytes() == first
     assert first.count(b"\n") == 4  # header + evaluations at 0, 30 and 60 s
+
+
+def test_a_forked_run_prints_and_writes_what_a_fresh_console_script_does(good_runs):
+    """The tests' forked kt-run (tests/forked_run.py) against the console script started anew:
+    the same results, record and output lines but for the run folder and the wall time."""
+    (forked_dir, forked), (fresh_dir, fresh) = good_runs["seed0"], good_runs["seed0 again"]
+    assert forked.returncode == fresh.returncode == 0
+
+    def lines(result, run_dir):
+        text = (result.stdout + "\n--\n" + result.stderr).replace(str(run_dir), "RUN")
+        return [re.sub(r"^\[[^]]*\]|\d+\.\d+ s wall", "", line) for line in text.splitlines()]
+
+    assert lines(forked, forked_dir) == lines(fresh, fresh_dir)
+    assert "results: RUN/results.csv" in lines(forked, forked_dir)
+    record = [json.loads((d / META_NAME).read_text()) for d in (forked_dir, fresh_dir)]
+    for entry in record:
+        entry.pop("wall_seconds", None)
+    assert record[0] == record[1]
 
 
 def test_different_seeds_give_different_results(good_runs):
@@ -1040,8 +1061,7 @@ def test_a_run_folder_given_with_dot_dot_keeps_what_was_there(tmp_path):
     (tmp_path / "sub").mkdir()
     payload = json.dumps([{"cwd": str(tmp_path / "sub"), "args": ["explorer.k=0", "hydra.run.dir=../d1"]}])
     env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-c", DRIVER], input=payload, capture_output=True,
-                          text=True, env=env, timeout=300)
+    done = forked_run.run([sys.executable, "-c", DRIVER], input=payload, env=env, timeout=300)
     (result,) = json.loads(done.stdout.splitlines()[-1])
     assert result["returncode"] == 2
     assert (tmp_path / "d1" / ".hydra" / "config.yaml").read_text() == "x\n"
@@ -1155,8 +1175,8 @@ def run_patched(cwd, args, patch: str) -> dict:
     driver = DRIVER.replace("import kt.cli\n", "import kt.cli\n" + textwrap.dedent(patch))
     payload = json.dumps([{"cwd": str(cwd), "args": [*args, f"hydra.run.dir={cwd / 'run'}"]}])
     env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-c", driver], input=payload, capture_output=True,
-                          text=True, env={**env, "KT_NO_PROGRESS": "1"}, timeout=300)
+    done = forked_run.run([sys.executable, "-c", driver], input=payload,
+                          env={**env, "KT_NO_PROGRESS": "1"}, timeout=300)
     return json.loads(done.stdout.splitlines()[-1])[0]
 
 

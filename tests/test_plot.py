@@ -767,9 +767,10 @@ def test_same_cells_compares_an_older_files_columns_cell_for_cell():
 
 
 def test_same_science_script_tells_identical_from_changed_and_missing_results(tmp_path):
-    import subprocess
     import sys
     from pathlib import Path
+
+    import forked_run
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "same_science.py"
     for name in ("old", "new"):
@@ -779,8 +780,7 @@ def test_same_science_script_tells_identical_from_changed_and_missing_results(tm
             path.write_text(f"time,reaching_rate\n0,0.{job == 'a' and 1 or 2}\n")
 
     def run():
-        done = subprocess.run([sys.executable, str(script), str(tmp_path / "old"), str(tmp_path / "new")],
-                              capture_output=True, text=True)
+        done = forked_run.run([sys.executable, script, tmp_path / "old", tmp_path / "new"])
         return done.returncode, done.stdout
 
     assert run() == (0, "same_science: 2 of 2 results.csv byte-identical\n")

@@ -1,8 +1,10 @@
 """Sweeps under Hydra's launchers: resume, refusal, determinism across launchers, kill -9.
 
-Every test runs ``kt-run -m`` as a subprocess in ``tmp_path`` with an explicit
+Every test runs ``kt-run -m`` as a process of its own in ``tmp_path`` with an explicit
 ``hydra.sweep.dir`` and a tiny schedule (60 s of exploration, evaluated at 0, 30, 60 s), so each
-job takes a fraction of a second and most of a test's time is Python start-up.
+job takes a fraction of a second. ``kt(...)`` forks kt-run from a process that has imported kt
+already, without Python's start-up (tests/forked_run.py); runs given a terminal, interrupted or
+killed start the console script anew.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import threading
 import time
 from pathlib import Path
 
+import forked_run
 import pytest
 from omegaconf import OmegaConf
 
@@ -57,8 +60,7 @@ def kt(cwd: Path, sweep: Path, *overrides: str, check: bool = True, tty: bool = 
     """``kt-run -m OVERRIDES`` into ``sweep``; ``tty`` gives it a terminal for stdout and stderr."""
     args = [_kt_run(), "-m", *overrides, *TINY, f"hydra.sweep.dir={sweep}"]
     if not tty:
-        done = subprocess.run(args, cwd=cwd, env=_env(), capture_output=True, text=True,
-                              timeout=timeout)
+        done = forked_run.run(args, cwd=cwd, env=_env(), timeout=timeout)
         output = done.stdout + done.stderr
     else:
         master, slave = pty.openpty()
