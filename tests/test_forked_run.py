@@ -10,7 +10,8 @@ import sys
 import forked_run
 import pytest
 
-pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="the zygote forks")
+NO_ZYGOTE = not hasattr(os, "fork") or os.environ.get("KT_TEST_FRESH") == "1"
+pytestmark = pytest.mark.skipif(NO_ZYGOTE, reason="no os.fork, or KT_TEST_FRESH=1 starts all anew")
 
 # What a process sees of itself; "kt.cli" in sys.modules tells a fork from a fresh start.
 SELF = ("import os, sys; print(sys.argv, os.getcwd(), os.environ.get('KT_X'), sys.stdin.read(), "
