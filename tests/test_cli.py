@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
 import sys
 import textwrap
 from concurrent.futures import ThreadPoolExecutor
@@ -104,7 +103,8 @@ BAD = [
 
 
 # One class of each: a kt range check, Hydra's type check, Hydra's unknown group option, and a
-# preset's condition. These run as real kt-run subprocesses; the full table goes through DRIVER.
+# preset's condition. These run through the console script (real_bad_runs says how); the full
+# table goes through DRIVER.
 ONE_OF_EACH_CLASS = ("schedule.transfer_at=2000", "transfer.threshold=abc", "robot=nonexistent",
                      "experiment=fig3a condition=unknown")
 
