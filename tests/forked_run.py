@@ -12,15 +12,16 @@ a process of its own, as a subprocess is: its own folder, environment, ``sys.arg
 ``sys.path[0]`` (the script's folder; ``''`` for ``-c``), ``__main__`` module, stdin (the input
 given, else ``/dev/null``), stdout and stderr (files), exit code (``-N`` when killed by signal N)
 and interpreter shutdown (``atexit``, buffers flushed). It shares nothing with other runs or with
-pytest.
+pytest: what it holds before its first line is what the imports made, as in a fresh process, but
+for the order (a kt-run imports kt.experiment after Hydra has set up logging, the zygote before).
 
 What a fork cannot change is what an interpreter reads when it starts. ``run`` forks only when
 the environment asked for differs from the zygote's in ``KT_*``, ``HYDRA_FULL_ERROR`` or
 ``PYTEST_CURRENT_TEST`` alone (read when a run needs them, if at all), or in what the imports set
 themselves (scikit-learn's ``KMP_*``, set in the fork as they would be). With any other
 difference (``PYTHONPATH``, ``NUMBA_*``, BLAS threads), another interpreter, ``fresh=True``,
-``KT_TEST_FRESH=1`` or no ``os.fork``, it starts a fresh process. tests/test_cli.py compares a
-forked kt-run with a fresh one.
+``KT_TEST_FRESH=1`` or no ``os.fork``, it starts a fresh process. tests/test_forked_run.py checks
+a fork against the command started anew, tests/test_cli.py a forked kt-run against a fresh one.
 """
 
 from __future__ import annotations
