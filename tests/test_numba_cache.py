@@ -1,5 +1,6 @@
 """kt/numba_cache.py: numba's cache index is locked while saved and loaded, and a kernel cached
-from other kt sources is never loaded, whichever process saved it and wherever numba keeps it."""
+from other kt kernel sources is never loaded, whichever process saved it and wherever numba keeps
+it; an edit of a file no kernel is compiled from keeps the cache."""
 
 import fcntl
 import os
@@ -68,9 +69,27 @@ def test_a_kernel_cached_from_other_sources_is_not_loaded(tmp_path):
     assert run(HITS) == ["0"]  # the early process's entry is not loaded: compiled anew
     assert run(HITS) == ["1"]  # and this one is, by a process of the same sources
     assert run("import kt.numba_cache as c; print(c.sources_digest())") != early_digest
+    # An edit of a file no kernel is compiled from keeps the kernels (results.json's digest changes).
+    digests = "import kt.numba_cache as c; print(c.sources_digest(), c.kernels_digest())"
+    before = run(digests)
+    transfer = root / "kt" / "transfer.py"
+    transfer.write_text(transfer.read_text() + "\n# an edit of a file without kernels\n")
+    after = run(digests)
+    assert after[0] != before[0] and after[1] == before[1]
+    assert run(HITS) == ["1"]
 
 
-def test_every_kernel_of_kt_is_stamped_with_the_sources_digest():
+def test_the_kernel_sources_are_the_files_importing_numba_and_the_kt_modules_they_import():
+    texts = {"a": "from numba import njit\nfrom kt import (b,\n    c as cc)\nimport kt.d\n",
+             "b": "from kt.e import x\n", "c": "", "d": "", "e": "def f():\n    from kt import f\n",
+             "f": "", "g": "from kt import a\n"}
+    assert numba_cache.kernel_sources(texts) == ["a", "b", "c", "d", "e"]  # f: inside a function
+    mine = numba_cache.kernel_sources()
+    assert {"kdtree", "explore", "models", "evaluate", "robots", "threads"} <= set(mine)
+    assert not {"transfer", "config", "cli", "experiment", "report", "plot"} & set(mine)
+
+
+def test_every_kernel_of_kt_is_stamped_with_the_kernels_digest():
     """A kernel made before the stamp was installed (kt.robots is imported before kt.kdtree)
     would be checked against its own file alone."""
     import importlib
@@ -83,7 +102,7 @@ def test_every_kernel_of_kt_is_stamped_with_the_sources_digest():
     assert len(kernels) > 20 and {k.__module__ for k in kernels} >= {"kt.robots", "kt.explore"}
     for kernel in kernels:
         stamp = kernel._cache._cache_file._source_stamp
-        assert isinstance(stamp, tuple) and stamp[1] == numba_cache.sources_digest(), kernel
+        assert isinstance(stamp, tuple) and stamp[1] == numba_cache.kernels_digest(), kernel
     # kt.config imports kt.robots before any kernel module: its kernel must be stamped too.
     code = ("import kt.robots as r; s = r.planar_forward_one._cache._cache_file._source_stamp; "
             "print(isinstance(s, tuple))")
