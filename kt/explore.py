@@ -12,6 +12,7 @@ explores exactly as its scratch twin does up to 180 s (and, with the same seed, 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -171,7 +172,9 @@ def _goal_babbling(q_store, tree, group, active, goals, noise, lower, upper, len
             _decay(group_weights, weight0, decay_steps, since_transfer)
             since_transfer += 1
         n = state[kdtree.N_POINTS]
-        found[0] = kdtree.knn(tree, active, goals[s], k, stack_node, stack_bound, best_d2, best_i, 0)
+        # Row np.int64(0), not a literal 0: one signature of knn for every caller (_descend_and_add).
+        found[0] = kdtree.knn(tree, active, goals[s], k, stack_node, stack_bound, best_d2, best_i,
+                              np.int64(0))
         weighted_commands(q_store, group, group_weights, best_d2, best_i, found, distance_weighted,
                           row, q)
         for c in range(d):
@@ -241,7 +244,7 @@ class Forgetting:
         self.active = np.zeros(capacity, dtype=np.uint8)
         self.index = np.zeros(capacity, dtype=np.int64)
         self.radius = float(radius)
-        if n:  # the empty tree of _NO_FORGETTING: no call, so importing kt compiles nothing
+        if n:  # the empty tree of no_forgetting: no call, so making it compiles nothing
             _fill_tree(self.tree, self.active, (q_transferred - lower) / (upper - lower))
         self.index[:n] = model_index
 
@@ -254,7 +257,13 @@ def _fill_tree(tree, active, points):
         kdtree.insert(tree, i)
 
 
-_NO_FORGETTING = Forgetting(np.zeros((0, 1)), np.zeros(0, dtype=np.int64), np.zeros(1), np.ones(1), 0.0)
+@functools.lru_cache(maxsize=None)
+def no_forgetting(n_joints: int) -> Forgetting:
+    """An empty ``Forgetting`` (nothing is retired) over commands of ``n_joints`` joints: a tree of
+    the dimension forgetting's would have, so a run with forgetting and one without call the same
+    compiled loop (a tree of another dimension is another signature, seconds of compiling)."""
+    d = int(n_joints)
+    return Forgetting(np.zeros((0, d)), np.zeros(0, dtype=np.int64), np.zeros(d), np.ones(d), 0.0)
 
 
 @dataclass
@@ -272,7 +281,7 @@ class GoalBabbling:
     n_own: int = 0
     since_transfer: int = -1  # steps since the transfer; -1 before it
     weight_decay_steps: float = 0.0
-    forgetting: Forgetting = _NO_FORGETTING
+    forgetting: Forgetting | None = None  # none: no_forgetting(arm.n_joints)
     parametric: object = None  # an MLPInverse that takes over prediction after the transfer
     window: int = 256  # own samples (the newest) each online update of ``parametric`` uses
     # An inverse model of one's own (kt.models.OwnInverse, explorer.model_class): it predicts
@@ -289,12 +298,14 @@ class GoalBabbling:
         limits = self.arm.limits_array
         self._lower, self._upper = limits[:, 0].copy(), limits[:, 1].copy()
         self._lengths = self.arm.lengths_array
+        if self.forgetting is None:
+            self.forgetting = no_forgetting(self.arm.n_joints)
 
     def after_transfer(self, weight_decay_steps: float = 0.0, forgetting: Forgetting | None = None) -> None:
         """Start the transferred samples' weight decay and/or forgetting from this step on."""
         self.since_transfer = 0
         self.weight_decay_steps = float(weight_decay_steps)
-        self.forgetting = forgetting or _NO_FORGETTING
+        self.forgetting = forgetting or no_forgetting(self.arm.n_joints)
 
     @classmethod
     def create(cls, arm, model, rng: np.random.Generator, noise=0.05, goal_region="box",

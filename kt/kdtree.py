@@ -422,8 +422,8 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
     right = left + 1
     _new_leaf(nodes, split, left, dim)
     _new_leaf(nodes, split, right, dim)
-    _orient(split, left, points, best_dim, value, True)
-    _orient(split, right, points, best_dim, value, False)
+    for side in range(2):  # one compiled _orient for both children (see _descend_and_add)
+        _orient(split, left + side, points, np.int64(best_dim), value, side == 0)
     for j in range(count):
         child = left if points[j, best_dim] < value else right
         _append(bxy, bid, nodes, split, state, child, members[j], points, j, dim)
@@ -438,9 +438,13 @@ def _split_leaf(bxy, bid, nodes, split, state, node):
 
 
 @njit(cache=True)
-def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes, node=0, depth=0):
+def _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes, node, depth):
     """Add ``point`` below ``node`` (at ``depth``); returns the depth of the leaf it joined (or of
-    the two new leaves if that leaf split)."""
+    the two new leaves if that leaf split).
+
+    Callers pass the root as ``np.int64(0)``: numba compiles a kernel anew for each literal
+    argument (a ``0`` typed ``Literal[int](0)``, an omitted default another signature), and each
+    signature of this one costs seconds of a first run's compiling."""
     dim = len(axes)
     while nodes[node, LEFT] != -1:
         _widen(split, node, coords, point, dim)
@@ -494,10 +498,10 @@ def _rebuild(coords, bxy, bid, nodes, split, state, axes):
     state[FREE] = -1
     state[FREE_NODES] = -1
     for j in _shuffled(n):
-        _descend_and_add(coords, bxy, bid, nodes, split, state, j, axes)
+        _descend_and_add(coords, bxy, bid, nodes, split, state, j, axes, np.int64(0), np.int64(0))
     if state[MAX_DEPTH] > STACK_SIZE // 2 - 4:  # the queries' stacks (and the walk below) hold
         raise RuntimeError("k-d tree: a rebuild left the tree deeper than its search stack")
-    _sort_duplicate_leaves(bid, nodes, 0)
+    _sort_duplicate_leaves(bid, nodes, np.int64(0))
 
 
 @njit(cache=True)
@@ -636,7 +640,7 @@ def _rebalance(coords, bxy, bid, nodes, split, state, axes, point):
 def insert(tree, point):
     """Add point ``point`` (its row of ``coords`` must be filled, ``point == n``) to the tree."""
     coords, bxy, bid, nodes, split, state, axes = tree
-    depth = _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes)
+    depth = _descend_and_add(coords, bxy, bid, nodes, split, state, point, axes, np.int64(0), np.int64(0))
     state[N_POINTS] = point + 1
     if depth > state[REBUILD_DEPTH]:
         _rebalance(coords, bxy, bid, nodes, split, state, axes, point)
@@ -678,7 +682,7 @@ LANES = 4  # queries whose first descents knn_many interleaves
 def knn_many(tree, active, queries, k, best_d2, best_i, found):
     """``knn`` for every row of ``queries`` into the rows of ``best_d2``, ``best_i``, ``found``
     (``knn_rows`` on all of them)."""
-    knn_rows(tree, active, queries, k, best_d2, best_i, found, 0, queries.shape[0])
+    knn_rows(tree, active, queries, k, best_d2, best_i, found, np.int64(0), queries.shape[0])
 
 
 def knn_many_threaded(tree, active, queries, k, best_d2, best_i, found, threads=None):
