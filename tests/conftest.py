@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -27,6 +29,37 @@ hypothesis_settings.register_profile("explore", derandomize=False)
 hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "kt"))
 
 SMALL = ("schedule.duration=60", "schedule.eval_every=30", "schedule.transfer_at=30")
+
+_WARMING: list = []  # the background compile of tests/warm_kernels.py, and its log
+
+
+def pytest_sessionstart(session):
+    """Compile the kernels later tests need on the core the first ones leave idle
+    (tests/warm_kernels.py says which and why); ``KT_TEST_NO_WARM=1`` does not."""
+    if os.environ.get("KT_TEST_NO_WARM") == "1" or hasattr(session.config, "workerinput"):
+        return
+    log = tempfile.TemporaryFile("w+")
+    script = Path(__file__).with_name("warm_kernels.py")
+    _WARMING.append((subprocess.Popen([sys.executable, str(script)], stdin=subprocess.DEVNULL,
+                                      stdout=log, stderr=subprocess.STDOUT), log))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Stop the background compile if it is still running (a short session); say if it failed
+    (its kernels are then compiled by the tests that need them: only slower)."""
+    while _WARMING:
+        process, log = _WARMING.pop()
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        elif process.returncode != 0:
+            log.seek(0)
+            last = (log.read().strip().splitlines() or ["no output"])[-1]
+            reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+            if reporter is not None:
+                reporter.write_line(f"tests/warm_kernels.py failed (exit {process.returncode}: "
+                                    f"{last}); the tests compiled its kernels themselves", yellow=True)
+        log.close()
 
 
 def kt_run_executable() -> str | None:
