@@ -76,9 +76,15 @@ def lock_index() -> bool:
 
 
 @functools.lru_cache(maxsize=1)
+def _sources() -> dict[str, bytes]:
+    """Every kt source file as this process first read it, by module name, in path order."""
+    return {p.stem: p.read_bytes() for p in sorted(HERE.glob("*.py"))}
+
+
+@functools.lru_cache(maxsize=1)
 def sources_digest() -> str:
     """sha256 of every kt source file: which code wrote the results (results.json)."""
-    return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(HERE.glob("*.py")))).hexdigest()
+    return hashlib.sha256(b"".join(_sources().values())).hexdigest()
 
 
 # Imports at the top level only: a kernel reads the globals of its module when it is compiled, and
@@ -94,7 +100,7 @@ def kernel_sources(texts: dict[str, str] | None = None) -> list[str]:
     reads from them), transitively; imports at the top of a file only. ``texts`` maps module
     names to their sources (default: the files of kt/)."""
     if texts is None:
-        texts = {p.stem: p.read_text(encoding="utf-8") for p in HERE.glob("*.py")}
+        texts = {name: text.decode("utf-8") for name, text in _sources().items()}
     todo = [name for name, text in texts.items() if _USES_NUMBA.search(text)]
     found = set()
     while todo:
@@ -113,8 +119,7 @@ def kernel_sources(texts: dict[str, str] | None = None) -> list[str]:
 @functools.lru_cache(maxsize=1)
 def kernels_digest() -> str:
     """sha256 of the kernel sources (``kernel_sources``): which code compiled the kernels."""
-    return hashlib.sha256(b"".join((HERE / f"{name}.py").read_bytes()
-                                   for name in kernel_sources())).hexdigest()
+    return hashlib.sha256(b"".join(_sources()[name] for name in kernel_sources())).hexdigest()
 
 
 def stamp_with_sources() -> bool:
