@@ -109,8 +109,8 @@ def kernel_sources(texts: dict[str, str] | None = None) -> list[str]:
             continue
         found.add(name)
         for match in _KT_IMPORT.finditer(texts[name]):
-            module, imported, *names = match.groups()
-            names = names[0] or names[1]
+            module, imported, in_brackets, listed = match.groups()
+            names = in_brackets or listed
             todo.extend([module or imported] if names is None else
                         [n.strip().split(" as ")[0] for n in names.split(",") if n.strip()])
     return sorted(found)

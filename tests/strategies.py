@@ -1,5 +1,6 @@
-"""Hypothesis strategies shared by the property-based tests (one module, as attrs does), and
-the brute-force references the k-d tree is checked against.
+"""Hypothesis strategies shared by the property-based tests (one module, as attrs does), the
+brute-force references the k-d tree is checked against, and an explorer set up for a transfer
+during motor babbling (tests/test_experiment.py, and tests/warm_kernels.py compiling its loops).
 
 Everything here draws plain numbers or numpy arrays; tests build kt objects from them. Array
 strategies that need many random values draw a seed and use a ``numpy.random.Generator``: the
@@ -232,3 +233,25 @@ def assert_tree_invariants(model):
         pair = nodes[pair, kdtree.HEAD]
     assert np.all(node_owner == 1), "a node row lost, or both free and in the tree"
     assert n_blocks <= bxy.shape[0] and state[kdtree.N_NODES] <= nodes.shape[0]
+
+
+# ----------------------------------------------------------------------------- explorers
+def transfer_during_motor_babbling(arm, motor_babbling, own, transferred, decay_steps, radius):
+    """A k-NN model (k=3, transferred weight 0.5) and its explorer, seeded: ``own`` steps of
+    motor babbling (``motor_babbling`` in all), then ``transferred`` random samples transferred
+    with weight decay over ``decay_steps`` steps and forgetting within ``radius``. Returns
+    ``(explorer, model, first)``, ``first`` the first transferred row. Motor babbling outlasts
+    the transfer when ``own < motor_babbling``."""
+    from kt.explore import Forgetting, GoalBabbling
+    from kt.models import TRANSFERRED
+
+    limits = arm.limits_array
+    model = NearestNeighbourInverse(k=3, transfer_weight=0.5)
+    explorer = GoalBabbling.create(arm, model, np.random.default_rng(0), motor_babbling=motor_babbling)
+    explorer.explore(own)
+    q = arm.sample_joints(transferred, np.random.default_rng(1))
+    first = model.n_stored
+    model.partial_fit(q, arm.forward(q), group=TRANSFERRED)
+    explorer.after_transfer(weight_decay_steps=decay_steps, forgetting=Forgetting(
+        q, np.arange(first, model.n_stored), limits[:, 0], limits[:, 1], radius))
+    return explorer, model, first

@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+from strategies import transfer_during_motor_babbling
 
 from kt.experiment import run
 from kt.results import COLUMNS, NUMERIC_COLUMNS, write_results
@@ -280,22 +281,14 @@ def test_the_transferred_weight_is_w_exp_minus_t_over_t_at_every_evaluation():
 def test_motor_babbling_that_outlasts_the_transfer_ages_the_weight_and_forgets():
     """Random commands after the transfer are own steps too: they did not age the weight (0.335
     instead of 0.184 after 100 of them) and retired no transferred sample."""
-    from kt.explore import Forgetting, GoalBabbling
-    from kt.models import TRANSFERRED, NearestNeighbourInverse
+    from kt.models import TRANSFERRED
     from kt.robots import load_pair
 
     arm = load_pair("two_link").target
-    limits = arm.limits_array
     for pieces in ([100], [1, 59, 40]):
-        model = NearestNeighbourInverse(k=3, transfer_weight=0.5)
-        explorer = GoalBabbling.create(arm, model, np.random.default_rng(0), motor_babbling=200)
-        explorer.explore(40)
-        q = arm.sample_joints(20, np.random.default_rng(1))
-        first = model.n_stored
-        model.partial_fit(q, arm.forward(q), group=TRANSFERRED)
         # A radius that covers the whole scaled joint box: the first own command retires all.
-        explorer.after_transfer(weight_decay_steps=100.0, forgetting=Forgetting(
-            q, np.arange(first, model.n_stored), limits[:, 0], limits[:, 1], 2.0))
+        explorer, model, first = transfer_during_motor_babbling(
+            arm, motor_babbling=200, own=40, transferred=20, decay_steps=100.0, radius=2.0)
         for steps in pieces:
             explorer.explore(steps)
         assert explorer.n_own == 140 and explorer.since_transfer == 100

@@ -5,9 +5,8 @@ a process compiles one after the other. On a fresh checkout (or after an edit of
 the suite's first kt-run compiles the two-dimensional family of every run (about two minutes),
 and later tests the one- and three-dimensional trees, the forgetting loops, a three-link arm's
 loop and the batch queries of a model of one's own: on a single core each, while the other core
-mostly waits. conftest.py
-starts this script at the start of a session; it compiles those later kernels meanwhile on the
-idle core (numba saves them to the cache every process loads). Once cached it only loads them
+mostly waits. conftest.py starts this script at the start of a session; it compiles those later
+kernels meanwhile on the idle core (numba saves them to the cache every process loads). Once cached it only loads them
 (a few seconds). Nothing depends on it: a kernel it has not saved yet is compiled by the test
 that needs it, as without it (kt/numba_cache.py locks the cache index for processes saving
 together).
@@ -49,20 +48,13 @@ def tree_queries(dim: int, predict: bool = False) -> None:
 def forgetting_after_motor_babbling(robot: str) -> None:
     """A transfer with forgetting while motor babbling lasts (a tree of the transferred commands,
     retired by random commands), then goal babbling, as tests/test_experiment.py runs them."""
-    from kt.explore import Forgetting, GoalBabbling
-    from kt.models import TRANSFERRED, NearestNeighbourInverse
+    from strategies import transfer_during_motor_babbling
+
     from kt.robots import load_pair
 
-    arm = load_pair(robot).target
-    limits = arm.limits_array
-    model = NearestNeighbourInverse(k=3, transfer_weight=0.5)
-    explorer = GoalBabbling.create(arm, model, np.random.default_rng(0), motor_babbling=50)
-    explorer.explore(20)
-    q = arm.sample_joints(10, np.random.default_rng(1))
-    first = model.n_stored
-    model.partial_fit(q, arm.forward(q), group=TRANSFERRED)
-    explorer.after_transfer(weight_decay_steps=10.0, forgetting=Forgetting(
-        q, np.arange(first, model.n_stored), limits[:, 0], limits[:, 1], 0.1))
+    explorer, _, _ = transfer_during_motor_babbling(load_pair(robot).target, motor_babbling=50,
+                                                    own=20, transferred=10, decay_steps=10.0,
+                                                    radius=0.1)
     explorer.explore(40)
 
 
